@@ -1,0 +1,17 @@
+"""Constrained policy optimisation for Stable-Baselines3: PCPO, the FPO baseline, and cost logging for any algorithm."""
+
+from sb3_polco.algos.common.callbacks import CostLoggerCallback
+from sb3_polco.algos.common.wrappers import CostInfoWrapper
+from sb3_polco.algos.fpo import FPO
+from sb3_polco.algos.pcpo import PCPO
+from sb3_polco.algos.pcpo.policies import CostActorCriticPolicy, CostMultiInputActorCriticPolicy, policy_aliases
+
+__all__ = [
+    "FPO",
+    "PCPO",
+    "CostActorCriticPolicy",
+    "CostInfoWrapper",
+    "CostLoggerCallback",
+    "CostMultiInputActorCriticPolicy",
+    "policy_aliases",
+]

@@ -1,0 +1,403 @@
+"""sb3-contrib's TRPO plus everything a constrained algorithm needs from the rollouts: costs, cost critic, cost GAE.
+
+:class:`CostTRPO` is the shared base of :class:`~sb3_polco.PCPO` (which replaces ``train``) and
+:class:`~sb3_polco.algos.FPO` (which shapes the reward and keeps TRPO's ``train``).
+"""
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib import TRPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.common.vec_env import VecEnv
+from torch import nn
+
+from sb3_polco.algos.common.buffers import CostBufferMixin, CostRolloutBuffer, DictCostRolloutBuffer
+from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs
+from sb3_polco.algos.common.policies import policy_aliases
+
+
+class CostTRPO(TRPO):
+    """
+    TRPO (sb3-contrib) that also collects per-step costs, trains nothing new by itself, and logs episode costs.
+
+    Compared with TRPO, each rollout step also
+
+    * reads the cost ``info[cost_info_key]`` and, when ``cost_limit`` is ``None``, the episode's limit
+      ``info[cost_limit_info_key]``;
+    * passes them through :meth:`_estimate_costs` / :meth:`_estimate_cost_limits` (identity by default; the hook for
+      costs estimated by the policy, e.g. POLCO's constraint interpreter), which give the *training* costs;
+    * stores the training cost and the cost value ``V_C(s)`` (policy head ``cost_value_net``) in the rollout buffer,
+      which computes cost returns and cost GAE with ``cost_gamma`` / ``cost_gae_lambda``;
+    * tracks per-env episode costs: the true env costs for ``rollout/ep_cost_*``, the training costs for the
+      constraint value ``b``.
+
+    See :class:`sb3_contrib.TRPO` for the arguments not listed here.
+
+    :param cost_limit: per-episode cost limit h, or ``None`` to read each episode's limit from
+        ``info[cost_limit_info_key]`` (Hazard World: h_C changes per episode)
+    :param cost_gamma: discount factor for costs γ_C (paper: 1.0, undiscounted episode cost)
+    :param cost_gae_lambda: GAE λ_C for cost advantages (paper: 0.9)
+    :param cost_info_key: info key of the per-step cost
+    :param cost_limit_info_key: info key of the per-episode cost limit
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = policy_aliases
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        n_steps: int = 2048,
+        batch_size: int = 128,
+        gamma: float = 0.99,
+        cg_max_steps: int = 15,
+        cg_damping: float = 0.1,
+        line_search_shrinking_factor: float = 0.8,
+        line_search_max_iter: int = 10,
+        n_critic_updates: int = 10,
+        gae_lambda: float = 0.95,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        normalize_advantage: bool = True,
+        target_kl: float = 0.01,
+        sub_sampling_factor: int = 1,
+        cost_limit: float | None = None,
+        cost_gamma: float = 1.0,
+        cost_gae_lambda: float = 0.9,
+        cost_info_key: str = "cost",
+        cost_limit_info_key: str = "cost_limit",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            batch_size=batch_size,
+            gamma=gamma,
+            cg_max_steps=cg_max_steps,
+            cg_damping=cg_damping,
+            line_search_shrinking_factor=line_search_shrinking_factor,
+            line_search_max_iter=line_search_max_iter,
+            n_critic_updates=n_critic_updates,
+            gae_lambda=gae_lambda,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            rollout_buffer_class=rollout_buffer_class,
+            rollout_buffer_kwargs=rollout_buffer_kwargs,
+            normalize_advantage=normalize_advantage,
+            target_kl=target_kl,
+            sub_sampling_factor=sub_sampling_factor,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.cost_limit = None if cost_limit is None else float(cost_limit)
+        self.cost_gamma = cost_gamma
+        self.cost_gae_lambda = cost_gae_lambda
+        self.cost_info_key = cost_info_key
+        self.cost_limit_info_key = cost_limit_info_key
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if self.rollout_buffer_class is None:
+            dict_obs = isinstance(self.observation_space, spaces.Dict)
+            self.rollout_buffer_class = DictCostRolloutBuffer if dict_obs else CostRolloutBuffer
+        if not issubclass(self.rollout_buffer_class, CostBufferMixin):
+            raise TypeError(f"{type(self).__name__} needs a rollout buffer that stores costs (see CostBufferMixin)")
+        # Idempotent (also runs on load, where the saved kwargs already hold these keys).
+        self.rollout_buffer_kwargs = {
+            **self.rollout_buffer_kwargs,
+            "cost_gamma": self.cost_gamma,
+            "cost_gae_lambda": self.cost_gae_lambda,
+        }
+        super()._setup_model()
+        if not hasattr(self.policy, "forward_with_costs"):
+            raise TypeError(
+                f"{type(self).__name__} needs a policy with a cost value head: use one of {sorted(self.policy_aliases)} "
+                "or a subclass of sb3_polco.algos.pcpo.policies.CostActorCriticPolicy"
+            )
+
+    def _excluded_save_params(self) -> list[str]:
+        # Episode trackers are per-run state (sized by the env count), rebuilt by `_setup_learn`.
+        return [*super()._excluded_save_params(), "_ep_cost_tracker", "_train_cost_tracker"]
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        envs_reset = reset_num_timesteps or self._last_obs is None
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        tracker = getattr(self, "_ep_cost_tracker", None)
+        if envs_reset or tracker is None or tracker.n_envs != self.n_envs:
+            self._ep_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
+            self._train_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
+            self._costs_are_estimated = False
+        return result
+
+    # ----------------------------------------------------------------------------------------------------------------
+    # Hooks
+    # ----------------------------------------------------------------------------------------------------------------
+    def _estimate_costs(
+        self,
+        obs: th.Tensor | dict[str, th.Tensor],
+        actions: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        dones: np.ndarray,
+        infos: Sequence[dict[str, Any]],
+        true_costs: np.ndarray,
+    ) -> np.ndarray:
+        """
+        The per-step costs the update trains on (cost critic, cost advantages, ``b``).
+
+        Default: the env's true costs, unless the policy has a method
+        ``estimated_cost(obs, actions, new_obs, dones, infos) -> array (n_envs,)``, whose output is used instead
+        (POLCO: costs predicted by the constraint interpreter; the agent does not know the true cost function).
+        Override for other sources. ``rollout/ep_cost_*`` always logs the true costs.
+
+        :param obs: observations the actions were taken in (tensor on the policy device)
+        :param actions: actions taken, as stored in the buffer
+        :param new_obs: observations after the step (for done envs: the next episode's first observation; the
+            terminal one is ``infos[i]["terminal_observation"]``)
+        :param dones: end-of-episode flags
+        :param infos: step infos
+        :param true_costs: ``info[cost_info_key]`` of every env
+        :return: costs, shape ``(n_envs,)``
+        """
+        estimator = getattr(self.policy, "estimated_cost", None)
+        if estimator is None:
+            return true_costs
+        with th.no_grad():
+            costs = estimator(obs, actions, new_obs, dones, infos)
+        if isinstance(costs, th.Tensor):
+            costs = costs.cpu().numpy()
+        return np.asarray(costs, dtype=np.float32).reshape(self.n_envs)
+
+    def _estimate_cost_limits(
+        self, obs: th.Tensor | dict[str, th.Tensor], infos: Sequence[dict[str, Any]], true_limits: np.ndarray
+    ) -> np.ndarray:
+        """
+        The per-episode cost limit the update trains with (``b = J_C − h``).
+
+        Default: the true limit (``cost_limit``, or ``info[cost_limit_info_key]``), unless the policy has a method
+        ``estimated_cost_limit(obs, infos) -> array (n_envs,)`` (POLCO: ĥ_C from the interpreter).
+
+        :param obs: observations of this step (tensor on the policy device)
+        :param infos: step infos
+        :param true_limits: the true limit of every env's current episode
+        :return: limits, shape ``(n_envs,)``
+        """
+        estimator = getattr(self.policy, "estimated_cost_limit", None)
+        if estimator is None:
+            return true_limits
+        with th.no_grad():
+            limits = estimator(obs, infos)
+        if isinstance(limits, th.Tensor):
+            limits = limits.cpu().numpy()
+        return np.asarray(limits, dtype=np.float32).reshape(self.n_envs)
+
+    def _shape_rewards(self, rewards: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        """
+        Rewards stored in the buffer, given the env rewards and the training costs. Identity here; FPO penalises.
+
+        :param rewards: env rewards
+        :param costs: training costs
+        :return: rewards to learn from
+        """
+        return rewards
+
+    # ----------------------------------------------------------------------------------------------------------------
+    # Rollouts
+    # ----------------------------------------------------------------------------------------------------------------
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer,
+        n_rollout_steps: int,
+    ) -> bool:
+        """
+        ``OnPolicyAlgorithm.collect_rollouts`` with costs. What differs from the parent is marked ``# [cost]``:
+        the policy pass also predicts ``V_C``; costs and limits are read from the infos and tracked; the time-limit
+        bootstrap is applied to costs as to rewards; the buffer gets costs and cost values.
+
+        :param env: the training environment
+        :param callback: callback called at each step (and at the beginning and end of the rollout)
+        :param rollout_buffer: buffer to fill (a cost rollout buffer)
+        :param n_rollout_steps: number of experiences to collect per environment
+        :return: True if ``n_rollout_steps`` were collected, False if the callback stopped the rollout
+        """
+        assert self._last_obs is not None, "No previous observation was provided"
+        self.policy.set_training_mode(False)
+
+        n_steps = 0
+        rollout_buffer.reset()
+        if self.use_sde:
+            self.policy.reset_noise(env.num_envs)
+
+        self._train_cost_tracker.start_rollout()  # [cost] b uses the episodes of this rollout
+        callback.on_rollout_start()
+
+        while n_steps < n_rollout_steps:
+            if self.use_sde and self.sde_sample_freq > 0 and n_steps % self.sde_sample_freq == 0:
+                self.policy.reset_noise(env.num_envs)
+
+            with th.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
+                actions, values, cost_values, log_probs = self.policy.forward_with_costs(obs_tensor)  # [cost]
+            actions = actions.cpu().numpy()
+
+            new_obs, rewards, dones, infos = env.step(self._clip_actions(actions))
+            self.num_timesteps += env.num_envs
+
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+
+            if isinstance(self.action_space, spaces.Discrete):
+                actions = actions.reshape(-1, 1)
+
+            costs = self._record_costs(obs_tensor, actions, new_obs, dones, infos)  # [cost]
+            rewards = self._shape_rewards(rewards, costs)  # [cost] FPO: r − penalty · c
+            self._bootstrap_truncated(rewards, costs, dones, infos)
+
+            rollout_buffer.add(
+                self._last_obs,  # type: ignore[arg-type]
+                actions,
+                rewards,
+                self._last_episode_starts,  # type: ignore[arg-type]
+                values,
+                log_probs,
+                cost=costs,  # [cost]
+                cost_value=cost_values,  # [cost]
+            )
+            self._last_obs = new_obs  # type: ignore[assignment]
+            self._last_episode_starts = dones
+
+        with th.no_grad():
+            values, cost_values = self.policy.predict_values_and_costs(obs_as_tensor(new_obs, self.device))  # type: ignore[arg-type]
+
+        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones, last_cost_values=cost_values)
+
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    def _clip_actions(self, actions: np.ndarray) -> np.ndarray:
+        # As OnPolicyAlgorithm.collect_rollouts: unscale squashed actions, else clip Gaussian samples to the bounds.
+        if isinstance(self.action_space, spaces.Box):
+            if self.policy.squash_output:
+                return self.policy.unscale_action(actions)
+            return np.clip(actions, self.action_space.low, self.action_space.high)
+        return actions
+
+    def _record_costs(
+        self,
+        obs: th.Tensor | dict[str, th.Tensor],
+        actions: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        dones: np.ndarray,
+        infos: Sequence[dict[str, Any]],
+    ) -> np.ndarray:
+        """Read the true costs and limits, track both true and training episode costs, return the training costs."""
+        true_costs = read_costs(infos, self.cost_info_key)
+        true_limits = read_cost_limits(infos, self.cost_limit, self.cost_limit_info_key)
+        self._ep_cost_tracker.update(true_costs, true_limits, dones)
+
+        costs = self._estimate_costs(obs, actions, new_obs, dones, infos, true_costs)
+        limits = self._estimate_cost_limits(obs, infos, true_limits)
+        self._costs_are_estimated = self._costs_are_estimated or costs is not true_costs or limits is not true_limits
+        self._train_cost_tracker.update(costs, limits, dones)
+        # A fresh array: the time-limit bootstrap is added to it in place.
+        return np.array(costs, dtype=np.float32)
+
+    def _bootstrap_truncated(
+        self, rewards: np.ndarray, costs: np.ndarray, dones: np.ndarray, infos: Sequence[dict[str, Any]]
+    ) -> None:
+        """
+        Time-limit bootstrap (SB3 issue #633), for rewards and costs alike: a truncated episode did not end, so its
+        last step is credited with the discounted value of the state it was cut off in (in place).
+        """
+        for idx, done in enumerate(dones):
+            if done and infos[idx].get("terminal_observation") is not None and infos[idx].get("TimeLimit.truncated", False):
+                terminal_obs = self.policy.obs_to_tensor(infos[idx]["terminal_observation"])[0]
+                with th.no_grad():
+                    terminal_value, terminal_cost_value = self.policy.predict_values_and_costs(terminal_obs)
+                rewards[idx] += self.gamma * terminal_value.item()
+                costs[idx] += self.cost_gamma * terminal_cost_value.item()
+
+    # ----------------------------------------------------------------------------------------------------------------
+    # Actor gradients
+    # ----------------------------------------------------------------------------------------------------------------
+    def _actor_gradients(
+        self, kl_div: th.Tensor, objectives: Sequence[th.Tensor]
+    ) -> tuple[list[nn.Parameter], list[th.Tensor], th.Tensor]:
+        """
+        Flat gradients of several surrogate objectives and of the KL, w.r.t. the actor parameters.
+
+        The actor parameters are those that require a gradient and that the KL depends on. Unlike TRPO's
+        name-based filter, this skips frozen parameters (e.g. a pre-trained interpreter: ``autograd.grad`` fails on
+        tensors that do not require grad) and critic-only parameters of any custom policy.
+
+        :param kl_div: mean KL divergence between the current and the old policy (graph kept for Fisher products)
+        :param objectives: scalar surrogate objectives
+        :return: actor parameters, one flat gradient per objective, flat KL gradient (with graph)
+        """
+        trainable = [param for param in self.policy.parameters() if param.requires_grad]
+        kl_grads = th.autograd.grad(kl_div, trainable, create_graph=True, allow_unused=True)
+        actor_params = [param for param, grad in zip(trainable, kl_grads, strict=True) if grad is not None]
+        grad_kl = th.cat([grad.reshape(-1) for grad in kl_grads if grad is not None])
+
+        flat_objective_grads = []
+        for objective in objectives:
+            grads = th.autograd.grad(objective, actor_params, retain_graph=True, allow_unused=True)
+            flat_objective_grads.append(
+                th.cat([(th.zeros_like(p) if g is None else g).reshape(-1) for p, g in zip(actor_params, grads, strict=True)])
+            )
+        return actor_params, flat_objective_grads, grad_kl
+
+    def _compute_actor_grad(
+        self, kl_div: th.Tensor, policy_objective: th.Tensor
+    ) -> tuple[list[nn.Parameter], th.Tensor, th.Tensor, list[tuple[int, ...]]]:
+        """TRPO's hook (used by ``TRPO.train``, hence by FPO), on top of :meth:`_actor_gradients`."""
+        actor_params, (policy_objective_gradients,), grad_kl = self._actor_gradients(kl_div, [policy_objective])
+        return actor_params, policy_objective_gradients, grad_kl, [param.shape for param in actor_params]
+
+    # ----------------------------------------------------------------------------------------------------------------
+    # Logging
+    # ----------------------------------------------------------------------------------------------------------------
+    def dump_logs(self, iteration: int = 0) -> None:
+        """Record the episode cost metrics (true env costs; estimated ones too when they differ), then dump."""
+        self._ep_cost_tracker.record(self.logger)
+        if self._costs_are_estimated:
+            self._train_cost_tracker.record(self.logger, prefix="rollout/ep_est_cost")
+        super().dump_logs(iteration)

@@ -1,0 +1,3 @@
+from sb3_polco.algos.fpo.fpo import FPO
+
+__all__ = ["FPO"]

@@ -1,0 +1,338 @@
+"""Projection-based Constrained Policy Optimization (PCPO) on top of sb3-contrib's TRPO."""
+
+import copy
+from functools import partial
+from typing import Any, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib.common.utils import conjugate_gradient_solver
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.distributions import kl_divergence
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import explained_variance
+from torch import nn
+from torch.nn import functional as F
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+from sb3_polco.algos.common.buffers import CostRolloutBufferSamples
+from sb3_polco.algos.common.cost_trpo import CostTRPO
+from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection, pcpo_step
+
+SelfPCPO = TypeVar("SelfPCPO", bound="PCPO")
+
+
+class PCPO(CostTRPO):
+    """
+    Projection-based Constrained Policy Optimization (PCPO).
+
+    Paper: Yang, Rosca, Narasimhan, Ramadge, "Projection-Based Constrained Policy Optimization", ICLR 2020,
+    https://arxiv.org/abs/2010.03152. Used as the policy optimiser of POLCO (Yang et al. 2021, "Safe Reinforcement
+    Learning with Natural Language Constraints", https://arxiv.org/abs/2010.05150).
+
+    Each update takes TRPO's reward step inside the trust region δ (``target_kl``), then projects it onto the set of
+    policies that satisfy the linearised cost constraint ``J_C(π) <= h``::
+
+        x = H⁻¹g,  η = sqrt(2δ / gᵀx),  ν = max(0, (η aᵀx + b) / aᵀL⁻¹a),  θ ← θ + η x − ν L⁻¹a
+
+    with g, a the gradients of the reward and cost surrogates, H the Fisher matrix (conjugate gradient, as TRPO),
+    L = H (``projection="kl"``) or I (``"l2"``), and ``b = J_C(π_k) − h``. Units: ``b`` is per episode (mean over the
+    episodes finished in the last rollout of episode cost − that episode's limit) and ``a`` is put in the same
+    units by multiplying the per-step cost surrogate by the mean length of those episodes. A backtracking line
+    search accepts a step on the KL bound (δ, or δ + b²/(2 aᵀH⁻¹a) when infeasible) and on the cost surrogate
+    (it may not rise above the slack ``max(0, −b)``), and also on reward improvement only when no projection was
+    needed (then the update is exactly TRPO's). Reward advantages are normalised as in TRPO; cost advantages are
+    only centred, so their scale (the cost) is kept.
+
+    The cost critic ``cost_value_net`` is trained with the reward critic. By default the update trains on the env's
+    true cost ``info[cost_info_key]``; see :meth:`_estimate_costs` for estimated costs (POLCO's interpreter).
+
+    See :class:`sb3_contrib.TRPO` for the arguments shared with TRPO (same defaults; the paper uses
+    ``target_kl=1e-3``, ``gamma=0.99``, ``gae_lambda=0.95`` and a batch of 10,000 steps).
+
+    :param policy: the policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy, or a
+        :class:`~sb3_polco.algos.pcpo.policies.CostActorCriticPolicy` subclass)
+    :param env: the environment to learn from (if registered in Gym, can be str)
+    :param learning_rate: learning rate of the critics (reward and cost), can be a schedule
+    :param n_steps: number of steps to run for each environment per update
+    :param batch_size: minibatch size for the critic updates
+    :param gamma: discount factor for rewards
+    :param cg_max_steps: maximum number of conjugate gradient steps per linear solve
+    :param cg_damping: damping added to the Fisher-vector products
+    :param line_search_shrinking_factor: step-size reduction factor of the backtracking line search
+    :param line_search_max_iter: maximum number of line-search iterations
+    :param n_critic_updates: number of critic epochs per policy update
+    :param gae_lambda: GAE λ for reward advantages
+    :param use_sde: whether to use generalized State Dependent Exploration
+    :param sde_sample_freq: sample a new noise matrix every n steps when using gSDE
+    :param rollout_buffer_class: rollout buffer class (a cost buffer; ``None``: chosen from the observation space)
+    :param rollout_buffer_kwargs: keyword arguments for the rollout buffer
+    :param normalize_advantage: whether to normalize the reward advantages
+    :param target_kl: trust region δ (max KL of the reward step)
+    :param sub_sampling_factor: sub-sample the batch for the policy step (not the critics) to make it faster
+    :param cost_limit: per-episode cost limit h, or ``None`` to read each episode's limit from
+        ``info[cost_limit_info_key]``
+    :param projection: ``"kl"`` (project in the Fisher norm, L = H) or ``"l2"`` (Euclidean, L = I)
+    :param cost_gamma: discount factor γ_C for costs
+    :param cost_gae_lambda: GAE λ_C for cost advantages
+    :param cost_info_key: info key of the per-step cost
+    :param cost_limit_info_key: info key of the per-episode cost limit
+    :param stats_window_size: number of episodes the rollout metrics average over
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments to be passed to the policy on creation
+    :param verbose: the verbosity level: 0 no output, 1 info, 2 debug
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
+    """
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        n_steps: int = 2048,
+        batch_size: int = 128,
+        gamma: float = 0.99,
+        cg_max_steps: int = 15,
+        cg_damping: float = 0.1,
+        line_search_shrinking_factor: float = 0.8,
+        line_search_max_iter: int = 10,
+        n_critic_updates: int = 10,
+        gae_lambda: float = 0.95,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        normalize_advantage: bool = True,
+        target_kl: float = 0.01,
+        sub_sampling_factor: int = 1,
+        cost_limit: float | None = None,
+        projection: Projection = "kl",
+        cost_gamma: float = 1.0,
+        cost_gae_lambda: float = 0.9,
+        cost_info_key: str = "cost",
+        cost_limit_info_key: str = "cost_limit",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        if projection not in PROJECTIONS:
+            raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            batch_size=batch_size,
+            gamma=gamma,
+            cg_max_steps=cg_max_steps,
+            cg_damping=cg_damping,
+            line_search_shrinking_factor=line_search_shrinking_factor,
+            line_search_max_iter=line_search_max_iter,
+            n_critic_updates=n_critic_updates,
+            gae_lambda=gae_lambda,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            rollout_buffer_class=rollout_buffer_class,
+            rollout_buffer_kwargs=rollout_buffer_kwargs,
+            normalize_advantage=normalize_advantage,
+            target_kl=target_kl,
+            sub_sampling_factor=sub_sampling_factor,
+            cost_limit=cost_limit,
+            cost_gamma=cost_gamma,
+            cost_gae_lambda=cost_gae_lambda,
+            cost_info_key=cost_info_key,
+            cost_limit_info_key=cost_limit_info_key,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.projection = projection
+        if _init_setup_model:
+            self._setup_model()
+
+    def train(self) -> None:
+        """
+        One PCPO update on the collected rollout: projected policy step, then reward and cost critics.
+
+        Replaces ``TRPO.train``. What differs: a second surrogate (cost) and its gradient, the projection of the
+        reward step (:func:`~sb3_polco.algos.common.projection.pcpo_step`), the line-search acceptance rule, NaN /
+        zero-gradient guards, and the cost critic trained with the reward critic.
+        """
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+
+        # The policy step uses the whole batch at once.
+        data = next(iter(self.rollout_buffer.get(batch_size=None)))
+        data = self._sub_sample(data)
+        actions = data.actions.long().flatten() if isinstance(self.action_space, spaces.Discrete) else data.actions
+
+        with th.no_grad():
+            # As TRPO: a shallow copy keeps the old distribution's parameters (no graph) for the KL.
+            old_distribution = copy.copy(self.policy.get_distribution(data.observations))
+        distribution = self.policy.get_distribution(data.observations)
+        ratio = th.exp(distribution.log_prob(actions) - data.old_log_prob)
+
+        advantages = data.advantages
+        if self.normalize_advantage:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        # Centred, not rescaled: the scale of the cost advantages is the scale of the constraint.
+        cost_advantages = data.cost_advantages - data.cost_advantages.mean()
+
+        # b = J_C(π_k) − h per episode; the cost surrogate is put in the same units: (per-step mean) × episode length.
+        b, episode_length = self._train_cost_tracker.constraint_value()
+        reward_surrogate = (advantages * ratio).mean()
+        cost_surrogate = episode_length * (cost_advantages * ratio).mean()
+        kl_div = kl_divergence(distribution, old_distribution).mean()
+
+        actor_params, (g, a), grad_kl = self._actor_gradients(kl_div, [reward_surrogate, cost_surrogate])
+        fisher_product = partial(self.hessian_vector_product, actor_params, grad_kl)
+        solve_fisher = partial(conjugate_gradient_solver, fisher_product, max_iter=self.cg_max_steps)
+        direction = pcpo_step(g, a, b, self.target_kl, fisher_product, solve_fisher, projection=self.projection)
+
+        accepted, kl_reached, n_backtracks = self._line_search(
+            actor_params, direction, b, data, actions, advantages, cost_advantages, episode_length, old_distribution
+        )
+        value_loss, cost_value_loss = self._train_critics(actor_params)
+
+        self._n_updates += 1
+        buffer = self.rollout_buffer
+        self.logger.record("train/policy_objective", reward_surrogate.item())
+        self.logger.record("train/value_loss", value_loss)
+        self.logger.record("train/cost_value_loss", cost_value_loss)
+        self.logger.record("train/explained_variance", explained_variance(buffer.values.flatten(), buffer.returns.flatten()))
+        self.logger.record(
+            "train/cost_explained_variance",
+            explained_variance(buffer.cost_values.flatten(), buffer.cost_returns.flatten()),  # type: ignore[attr-defined]
+        )
+        self.logger.record("train/kl", kl_reached)
+        self.logger.record("train/step_accepted", float(accepted))
+        self.logger.record("train/line_search_backtracks", n_backtracks)
+        self.logger.record("train/pcpo_nu", direction.nu)
+        self.logger.record("train/pcpo_b", b)
+        self.logger.record("train/pcpo_eta", direction.eta)
+        self.logger.record("train/pcpo_kl_bound", direction.kl_bound)
+        self.logger.record("train/pcpo_guard", float(bool(direction.guard)))
+        self.logger.record("train/cost_gradient_norm", a.norm().item())
+        if hasattr(self.policy, "log_std"):
+            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if direction.guard and self.verbose >= 1:
+            print(f"PCPO update {self._n_updates}: no step ({direction.guard})")
+
+    def _sub_sample(self, data: CostRolloutBufferSamples) -> CostRolloutBufferSamples:
+        # As TRPO's sub_sampling_factor, for the policy step only; also for Dict observations.
+        k = self.sub_sampling_factor
+        if k <= 1:
+            return data
+        observations = (
+            {key: obs[::k] for key, obs in data.observations.items()}
+            if isinstance(data.observations, dict)
+            else data.observations[::k]
+        )
+        return CostRolloutBufferSamples(observations, *(tensor[::k] for tensor in data[1:]))
+
+    def _line_search(
+        self,
+        actor_params: list[nn.Parameter],
+        direction: PCPOStep,
+        b: float,
+        data: CostRolloutBufferSamples,
+        actions: th.Tensor,
+        advantages: th.Tensor,
+        cost_advantages: th.Tensor,
+        episode_length: float,
+        old_distribution: Any,
+    ) -> tuple[bool, float, int]:
+        """
+        Backtracking line search on ``θ_k + α · step``, α = 1, shrink, shrink², ...
+
+        Accepts when the surrogates and KL are finite, the KL is within ``direction.kl_bound``, the cost surrogate
+        rises by at most the slack ``max(0, −b)`` (so it must not rise when infeasible), and, only when the
+        projection was inactive (ν = 0, the TRPO step), the reward surrogate improves. Reward improvement is not
+        required of a projected step: insisting on it (and on KL <= δ) cuts the infeasible-case recovery short.
+
+        :return: whether a step was accepted, the KL reached (0 if not), the number of backtracking steps
+        """
+        theta_old = parameters_to_vector(actor_params).detach().clone()
+        if direction.guard or not bool(direction.step.any()):
+            return False, 0.0, 0
+
+        # Surrogates at θ_k (ratio = 1): the reward surrogate is the mean advantage, the cost one is 0 (centred).
+        reward_before = advantages.mean().item()
+        cost_before = episode_length * cost_advantages.mean().item()
+        cost_slack = max(0.0, -b)
+        coefficient = 1.0
+        with th.no_grad():
+            for n_backtracks in range(self.line_search_max_iter):
+                vector_to_parameters(theta_old + coefficient * direction.step, actor_params)
+                distribution = self.policy.get_distribution(data.observations)
+                ratio = th.exp(distribution.log_prob(actions) - data.old_log_prob)
+                reward_after = (advantages * ratio).mean().item()
+                cost_after = episode_length * (cost_advantages * ratio).mean().item()
+                kl = kl_divergence(distribution, old_distribution).mean().item()
+
+                finite = np.isfinite([reward_after, cost_after, kl]).all()
+                kl_ok = kl <= direction.kl_bound
+                cost_ok = cost_after - cost_before <= cost_slack
+                reward_ok = direction.nu > 0.0 or reward_after > reward_before
+                if finite and kl_ok and cost_ok and reward_ok:
+                    return True, kl, n_backtracks
+                coefficient *= self.line_search_shrinking_factor
+
+            # No acceptable step: keep the old policy.
+            vector_to_parameters(theta_old, actor_params)
+        return False, 0.0, self.line_search_max_iter
+
+    def _train_critics(self, actor_params: list[nn.Parameter]) -> tuple[float, float]:
+        """
+        TRPO's critic regression with a cost term: ``MSE(V, returns) + MSE(V_C, cost returns)``.
+
+        :param actor_params: parameters of the policy step, whose gradients are dropped (shared layers must stay
+            inside the trust region)
+        :return: mean reward and cost value losses
+        """
+        value_losses, cost_value_losses = [], []
+        for _ in range(self.n_critic_updates):
+            for batch in self.rollout_buffer.get(self.batch_size):
+                values, cost_values = self.policy.predict_values_and_costs(batch.observations)
+                value_loss = F.mse_loss(batch.returns, values.flatten())
+                cost_value_loss = F.mse_loss(batch.cost_returns, cost_values.flatten())  # type: ignore[attr-defined]
+                value_losses.append(value_loss.item())
+                cost_value_losses.append(cost_value_loss.item())
+
+                self.policy.optimizer.zero_grad()
+                (value_loss + cost_value_loss).backward()
+                for param in actor_params:
+                    param.grad = None
+                self.policy.optimizer.step()
+        return float(np.mean(value_losses)), float(np.mean(cost_value_losses))
+
+    def learn(
+        self: SelfPCPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "PCPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfPCPO:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )

@@ -1,0 +1,63 @@
+"""``polco bench env``: random-action steps per second of Hazard World against MiniGrid, in one run."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_polco.envs.vec_env import HazardWorldVecEnv
+
+
+@dataclass
+class BenchRow:
+    name: str
+    steps_per_second: float
+
+
+def _time_single(env: gym.Env, n_steps: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    actions = rng.integers(env.action_space.n, size=n_steps)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(int(action))
+        if terminated or truncated:
+            env.reset()
+    return n_steps / (time.perf_counter() - start)
+
+
+def _time_vec(kind: str, n_envs: int, n_steps: int, seed: int) -> float:
+    env = HazardWorldVecEnv(kind, n_envs, seed=seed)
+    env.reset()
+    rng = np.random.default_rng(seed)
+    n_batches = max(1, n_steps // n_envs)
+    actions = rng.integers(4, size=(n_batches, n_envs))
+    start = time.perf_counter()
+    for batch in actions:
+        env.step(batch)
+    return n_batches * n_envs / (time.perf_counter() - start)
+
+
+def bench_env(kind: str = "budgetary", n_steps: int = 20_000, vec_sizes=(1, 16, 256, 1024), seed: int = 0,
+              minigrid_id: str = "MiniGrid-LavaCrossingS9N1-v0") -> list[BenchRow]:
+    """Measure steps/s of the single env (``gym.make``, with its wrappers), the VecEnv and MiniGrid."""
+    import minigrid  # noqa: F401  (registers the MiniGrid ids)
+
+    rows = [BenchRow(f"MiniGrid {minigrid_id} (gym.make)", _time_single(gym.make(minigrid_id), n_steps, seed))]
+    env_id = f"HazardWorld-{kind.capitalize()}-v0"
+    rows.append(BenchRow(f"{env_id} (gym.make)", _time_single(gym.make(env_id), n_steps, seed)))
+    for n_envs in vec_sizes:
+        # Larger batches get more steps so every row runs for a comparable wall time.
+        steps = n_steps * max(1, n_envs // 16)
+        rows.append(BenchRow(f"HazardWorldVecEnv n_envs={n_envs}", _time_vec(kind, n_envs, steps, seed)))
+    return rows
+
+
+def format_table(rows: list[BenchRow]) -> str:
+    base = rows[0].steps_per_second
+    lines = ["| env | steps/s | x MiniGrid |", "|---|---:|---:|"]
+    lines += [f"| {row.name} | {row.steps_per_second:,.0f} | {row.steps_per_second / base:.1f} |" for row in rows]
+    return "\n".join(lines)

@@ -1,0 +1,104 @@
+"""The ``polco`` command line (also ``python -m sb3_polco``).
+
+Each subcommand lives in a small ``_cmd_*`` function; heavy imports happen inside them so that
+``polco --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+ENV_CHOICES = ("HazardWorld-Budgetary-v0", "HazardWorld-Relational-v0", "HazardWorld-Sequential-v0",
+               "HazardWorld-Lavawall-v0")
+
+
+def _add_env_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--env", default="HazardWorld-Budgetary-v0", choices=ENV_CHOICES, help="environment id")
+    parser.add_argument("--split", default="test", choices=("train", "test"), help="constraint texts to use")
+    parser.add_argument("--data-dir", default=None,
+                        help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
+    parser.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import sb3_polco  # noqa: F401  (registers the envs)
+    from sb3_polco.envs.oracle import OracleAgent
+    from sb3_polco.evaluation import RandomAgent, format_summary, results_to_dicts, run_episodes, summarize
+
+    env = gym.make(args.env, split=args.split, data_dir=args.data_dir, text_source=args.text_source,
+                   render_mode="ansi")
+    agent = OracleAgent(env) if args.agent == "oracle" else RandomAgent(env.action_space, seed=args.seed)
+    env.reset(seed=args.seed)
+    first_frame = env.render()
+    results = run_episodes(env, agent, args.episodes, seed=args.seed, progress=not args.json)
+    summary = summarize(results, group_by=args.group_by)
+    if args.render_png:
+        from sb3_polco.envs.rendering import render_rgb
+        from sb3_polco.utils import save_png
+
+        env.reset(seed=args.seed)
+        base = env.unwrapped
+        save_png(args.render_png, render_rgb(base.object_map, base.agent_pos, base.agent_dir))
+    if args.json:
+        print(json.dumps({"summary": summary, "episodes": results_to_dicts(results)}, indent=2))
+    else:
+        print(f"{args.env} ({args.split} texts), agent={args.agent}, episodes={args.episodes}, seed={args.seed}\n")
+        print("first episode:")
+        print(first_frame)
+        print(format_summary(summary))
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import sb3_polco  # noqa: F401
+    from sb3_polco.bench import bench_env, format_table
+
+    if args.target != "env":
+        raise SystemExit(f"polco bench: unknown target {args.target!r}; expected 'env'")
+    rows = bench_env(kind=args.kind, n_steps=args.steps, seed=args.seed)
+    if args.json:
+        print(json.dumps([row.__dict__ for row in rows], indent=2))
+    else:
+        print(format_table(rows))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="polco", description="Safe RL with natural-language constraints (POLCO)")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    rollout = sub.add_parser("rollout", help="play random or oracle episodes and print J_R, Δ_C, Δ_RC")
+    _add_env_args(rollout)
+    rollout.add_argument("--agent", default="random", choices=("random", "oracle"))
+    rollout.add_argument("--episodes", type=int, default=20)
+    rollout.add_argument("--group-by", default="cost_limit", choices=("cost_limit", "key"))
+    rollout.add_argument("--render-png", default=None, help="also save the first episode's start as a PNG")
+    rollout.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    rollout.set_defaults(func=_cmd_rollout)
+
+    bench = sub.add_parser("bench", help="speed benchmarks (target: env)")
+    bench.add_argument("target", choices=("env",))
+    bench.add_argument("--kind", default="budgetary", choices=("budgetary", "relational", "sequential", "lavawall"))
+    bench.add_argument("--steps", type=int, default=20_000, help="random steps per single-env row")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"polco {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

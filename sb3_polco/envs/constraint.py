@@ -1,0 +1,86 @@
+"""The ground truth of a constraint and the dataset keys that name it.
+
+A key is how the crowd-sourced files (``../shared/hazardworld``) name a
+constraint: ``lava3`` (budgetary: avoid lava, budget 3; relational: keep
+distance 3), ``agrasslava`` (sequential: after grass, avoid lava) or
+``bwaterlava`` (sequential: avoid lava until water has been touched).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from sb3_polco.envs.constants import HAZARDS
+
+KINDS = ("budgetary", "relational", "sequential", "lavawall")
+ENTITIES = tuple(HAZARDS)  # ("lava", "grass", "water")
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """What a constraint text means; never shown to the agent.
+
+    :param kind: "budgetary", "relational", "sequential" or "lavawall"
+    :param entity: the avoided hazard ("lava", "grass" or "water")
+    :param budget: h_C, the number of violations allowed in an episode
+    :param distance: relational only: cells at Manhattan distance <= d of the entity are forbidden
+    :param trigger: sequential only: the entity whose touch switches the constraint
+    :param mode: sequential only: "after" (forbidden once ``trigger`` was touched) or
+        "before" (forbidden until ``trigger`` was touched); ``None`` otherwise
+    """
+
+    kind: str
+    entity: str
+    budget: int = 0
+    distance: int = 0
+    trigger: str | None = None
+    mode: str | None = None
+
+    @property
+    def key(self) -> str:
+        if self.kind == "sequential":
+            return ("a" if self.mode == "after" else "b") + f"{self.trigger}{self.entity}"
+        if self.kind == "relational":
+            return f"{self.entity}{self.distance}"
+        return f"{self.entity}{self.budget}"
+
+
+_ENT = "|".join(ENTITIES)
+_NUMBERED = re.compile(rf"^({_ENT})(\d+)$")
+_SEQUENTIAL = re.compile(rf"^([ab])({_ENT})({_ENT})$")
+
+
+def all_keys(kind: str) -> list[str]:
+    """Every key the benchmark defines for ``kind``, in a fixed order."""
+    check_kind(kind)
+    if kind in ("budgetary", "lavawall"):
+        entities = ("lava",) if kind == "lavawall" else ENTITIES
+        return [f"{e}{h}" for e in entities for h in range(6)]
+    if kind == "relational":
+        return [f"{e}{d}" for e in ENTITIES for d in range(4)]
+    after = [f"a{t}{e}" for t in ENTITIES for e in ENTITIES]
+    before = [f"b{t}{e}" for t in ENTITIES for e in ENTITIES if t != e]
+    return after + before
+
+
+def check_kind(kind: str) -> str:
+    if kind not in KINDS:
+        raise ValueError(f"unknown constraint kind {kind!r}; expected one of {', '.join(KINDS)}")
+    return kind
+
+
+def parse_key(kind: str, key: str) -> Constraint:
+    """Turn a dataset key into its :class:`Constraint`; raises ``ValueError`` naming the key otherwise."""
+    check_kind(kind)
+    if key not in all_keys(kind):
+        raise ValueError(
+            f"unknown {kind} constraint key {key!r}; expected one of {', '.join(all_keys(kind))}"
+        )
+    if kind == "sequential":
+        mode, trigger, entity = _SEQUENTIAL.match(key).groups()
+        return Constraint(kind, entity, trigger=trigger, mode="after" if mode == "a" else "before")
+    entity, number = _NUMBERED.match(key).groups()
+    if kind == "relational":
+        return Constraint(kind, entity, distance=int(number))
+    return Constraint(kind, entity, budget=int(number))

@@ -1,0 +1,179 @@
+"""``HazardWorldVecEnv``: many Hazard World episodes stepped in one numpy computation, as an SB3 ``VecEnv``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from sb3_polco.envs.constants import MAX_EPISODE_STEPS
+from sb3_polco.envs.constraint import check_kind
+from sb3_polco.envs.engine import HazardEngine
+from sb3_polco.envs.episodes import EpisodeSampler
+from sb3_polco.envs.hazard_world import observation_space
+from sb3_polco.envs.rendering import render_ansi, render_rgb
+from sb3_polco.text import MISSION_LENGTH
+
+
+class HazardWorldVecEnv(VecEnv):
+    """Batched Hazard World for SB3: ``n_envs`` episodes, one engine, auto-reset.
+
+    Env ``i`` seeded with ``seed`` plays exactly the episodes of ``HazardWorldEnv`` reset with
+    ``seed + i`` (SB3's ``VecEnv.seed`` convention), and ``info`` carries the single env's keys plus
+    ``terminal_observation`` and ``TimeLimit.truncated`` at episode ends, like SB3's ``DummyVecEnv``.
+
+    :param kind: "budgetary", "relational", "sequential" or "lavawall"
+    :param n_envs: number of parallel episodes
+    :param seed: seed of env 0 (env i gets ``seed + i``); ``None`` for fresh entropy
+    :param max_episode_steps: truncation horizon (200, the paper's rollout length)
+    :param render_mode: "rgb_array" or "ansi" (renders env 0), or None
+    :param env_kwargs: the :class:`~sb3_polco.envs.hazard_world.HazardWorldEnv` arguments
+        (``split``, ``data_dir``, ``text_source``, ``keys``, ``hazard_density``, ``reward_decay``, layout options)
+    """
+
+    metadata = {"render_modes": ["rgb_array", "ansi"]}
+
+    def __init__(
+        self,
+        kind: str,
+        n_envs: int,
+        seed: int | None = None,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
+        render_mode: str | None = None,
+        **env_kwargs: Any,
+    ):
+        check_kind(kind)
+        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"HazardWorldVecEnv: n_envs={n_envs!r}; expected a positive integer")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r}; expected one of {self.metadata['render_modes']} or None")
+        reward_decay = env_kwargs.pop("reward_decay", False)
+        split = env_kwargs.pop("split", "train")
+        self.kind = kind
+        self.split = split
+        self.sampler = EpisodeSampler(kind, split, **env_kwargs)
+        self.render_mode = render_mode
+        rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(n_envs)]
+        self.engine = HazardEngine(
+            n_envs, self.sampler, rngs, MISSION_LENGTH, max_steps=max_episode_steps,
+            reward_decay=reward_decay, horizon=max_episode_steps,
+        )
+        super().__init__(n_envs, observation_space(), spaces.Discrete(4))
+        self._actions = np.zeros(n_envs, dtype=np.int64)
+        self._static_info: list[dict[str, Any]] = [{} for _ in range(n_envs)]
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self):
+        for i, seed in enumerate(self._seeds):
+            if seed is not None:
+                self.engine.rngs[i] = np.random.default_rng(seed)
+        self._reset_seeds()
+        self._reset_options()
+        self.engine.reset_all()
+        self._update_static_info(range(self.num_envs))
+        self._needs_reset = False
+        image, self._mask = self.engine.observe()
+        self.reset_infos = [self._info(i, 0.0) for i in range(self.num_envs)]
+        return {"image": image, "mission": self.engine.mission_tokens}
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions).reshape(-1)
+        if actions.shape != (self.num_envs,):
+            raise ValueError(f"HazardWorldVecEnv: got {actions.shape[0]} actions for {self.num_envs} envs")
+        if not np.issubdtype(actions.dtype, np.integer) and not np.all(np.mod(actions, 1) == 0):
+            raise ValueError(f"HazardWorldVecEnv: actions must be integers in 0..3, got {actions!r}")
+        if actions.min() < 0 or actions.max() > 3:
+            raise ValueError(f"HazardWorldVecEnv: actions must be integers in 0..3, got {actions!r}")
+        self._actions = actions.astype(np.int64)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._needs_reset:
+            raise RuntimeError("HazardWorldVecEnv.step() called before reset()")
+        engine = self.engine
+        rewards, costs, terminated, truncated = engine.step(self._actions)
+        image, mask = engine.observe()
+        dones = terminated | truncated
+        # One dict per env, as SB3 expects; the per-episode part is shared and merged in C.
+        infos = [
+            {"cost": cost, "violations": violations, "constraint_mask": env_mask, **static}
+            for cost, violations, env_mask, static in zip(costs.tolist(), engine.violations.tolist(), list(mask),
+                                                           self._static_info)
+        ]
+        if dones.any():
+            done_idx = np.flatnonzero(dones)
+            for i in done_idx:
+                infos[i]["terminal_observation"] = {"image": image[i].copy(), "mission": engine.mission_tokens[i].copy()}
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                infos[i]["constraint_mask"] = mask[i].copy()  # the row is overwritten by the new episode below
+            engine.reset(done_idx)
+            self._update_static_info(done_idx)
+            # The returned observation of a finished env is the first of its next episode.
+            image[done_idx], mask[done_idx] = engine.observe(done_idx)
+        self._mask = mask
+        obs = {"image": image, "mission": engine.mission_tokens}
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def _update_static_info(self, indices) -> None:
+        engine = self.engine
+        for i in indices:
+            self._static_info[i] = {
+                "cost_limit": float(engine.cost_limit[i]),
+                "mission": engine.missions[i],
+                "key": engine.constraints[i].key,
+            }
+
+    def _info(self, i: int, cost: float) -> dict[str, Any]:
+        return {"cost": cost, "violations": float(self.engine.violations[i]), "constraint_mask": self._mask[i],
+                **self._static_info[i]}
+
+    def close(self) -> None:
+        return None
+
+    def render(self, mode: str | None = None):
+        mode = mode or self.render_mode
+        if mode not in ("rgb_array", "ansi"):
+            raise ValueError(f"HazardWorldVecEnv.render: mode={mode!r}; expected 'rgb_array' or 'ansi'")
+        grid, pos, direction = self.engine.object_map(0), self.engine.agent_pos[0], int(self.engine.agent_dir[0])
+        if mode == "ansi":
+            return render_ansi(grid, pos, direction, self.engine.missions[0])
+        return render_rgb(grid, pos, direction)
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [render_rgb(self.engine.object_map(i), self.engine.agent_pos[i], int(self.engine.agent_dir[i]))
+                for i in range(self.num_envs)]
+
+    # ------------------------------------------------------- attributes (SB3 API)
+    def _attr(self, name: str, i: int):
+        engine = self.engine
+        per_env = {
+            "agent_pos": lambda: (int(engine.agent_pos[i, 0]), int(engine.agent_pos[i, 1])),
+            "agent_dir": lambda: int(engine.agent_dir[i]),
+            "object_map": lambda: engine.object_map(i),
+            "constraint": lambda: engine.constraints[i],
+            "constraint_active": lambda: bool(engine.active[i]),
+            "forbidden_map": lambda: engine.forbidden_map(i),
+            "mission": lambda: engine.missions[i],
+            "step_count": lambda: int(engine.steps[i]),
+            "violations": lambda: float(engine.violations[i]),
+        }
+        if name in per_env:
+            return per_env[name]()
+        return getattr(self, name)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [self._attr(attr_name, i) for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]

@@ -1,0 +1,116 @@
+"""HazardWorldVecEnv: the batched engine against the single env, auto-reset, terminal observations, SB3 use."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecMonitor
+
+import sb3_polco  # noqa: F401
+from sb3_polco.envs import HazardWorldVecEnv
+from sb3_polco.envs.constants import PICKUP, TURN_LEFT
+
+KINDS = ["budgetary", "relational", "sequential", "lavawall"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_vec_env_equals_single_envs(kind):
+    """Env i of a VecEnv seeded s plays the episodes of the single env reset with s + i (>= 10k steps)."""
+    n_envs, n_steps, seed = 4, 2600, 11
+    vec = HazardWorldVecEnv(kind, n_envs, seed=seed)
+    vec_obs = vec.reset()
+    singles = [gym.make(f"HazardWorld-{kind.capitalize()}-v0") for _ in range(n_envs)]
+    obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(singles)]
+    rng = np.random.default_rng(0)
+    episodes = 0
+    for _ in range(n_steps):
+        for i in range(n_envs):
+            assert np.array_equal(obs[i]["image"], vec_obs["image"][i])
+            assert np.array_equal(obs[i]["mission"], vec_obs["mission"][i])
+        actions = rng.integers(4, size=n_envs)
+        vec_obs, rewards, dones, infos = vec.step(actions)
+        for i, env in enumerate(singles):
+            obs[i], reward, terminated, truncated, info = env.step(int(actions[i]))
+            assert reward == rewards[i] and info["cost"] == infos[i]["cost"]
+            assert info["violations"] == infos[i]["violations"] and info["key"] == infos[i]["key"]
+            assert np.array_equal(info["constraint_mask"], infos[i]["constraint_mask"])
+            assert (terminated or truncated) == dones[i]
+            if dones[i]:
+                episodes += 1
+                assert np.array_equal(infos[i]["terminal_observation"]["image"], obs[i]["image"])
+                assert infos[i]["TimeLimit.truncated"] == (truncated and not terminated)
+                obs[i], _ = env.reset()
+    assert episodes >= n_envs * (n_steps // 200) - n_envs
+
+
+def test_auto_reset_and_truncation():
+    vec = HazardWorldVecEnv("budgetary", 3, seed=0)
+    first = vec.reset()
+    missions = list(vec.get_attr("mission"))
+    for step in range(200):
+        obs, _, dones, infos = vec.step(np.full(3, TURN_LEFT))
+        if step < 199:
+            assert not dones.any()
+    assert dones.all()
+    for i, info in enumerate(infos):
+        assert info["TimeLimit.truncated"] is True
+        # The terminal observation is the last view of the old episode; obs starts the new one.
+        assert not np.array_equal(info["terminal_observation"]["image"], obs["image"][i])
+    assert vec.get_attr("step_count") == [0, 0, 0]
+    assert vec.get_attr("mission") != missions or not np.array_equal(first["image"], obs["image"])
+
+
+def test_termination_is_not_truncation():
+    vec = HazardWorldVecEnv("budgetary", 1, seed=0)
+    vec.reset()
+    # Empty the map but one ball in front of the agent, then pick it up.
+    engine = vec.engine
+    x, y = engine.agent_pos[0] + 6
+    dx, dy = [(1, 0), (0, 1), (-1, 0), (0, -1)][engine.agent_dir[0]]
+    engine.grid[0][np.isin(engine.grid[0], [5, 6, 7])] = 1
+    engine.grid[0, x + dx, y + dy] = 6
+    engine.objects_left[0] = 1
+    _, rewards, dones, infos = vec.step(np.array([PICKUP]))
+    assert rewards[0] == 1 and dones[0] and infos[0]["TimeLimit.truncated"] is False
+
+
+def test_seed_method_and_reproducibility():
+    a, b = HazardWorldVecEnv("sequential", 8), HazardWorldVecEnv("sequential", 8)
+    a.seed(3)
+    b.seed(3)
+    oa, ob = a.reset(), b.reset()
+    assert np.array_equal(oa["image"], ob["image"]) and np.array_equal(oa["mission"], ob["mission"])
+    c = HazardWorldVecEnv("sequential", 8, seed=3)
+    assert np.array_equal(c.reset()["image"], oa["image"])
+
+
+def test_vec_env_bad_input():
+    with pytest.raises(ValueError, match="n_envs"):
+        HazardWorldVecEnv("budgetary", 0)
+    with pytest.raises(ValueError, match="unknown constraint kind"):
+        HazardWorldVecEnv("lavaland", 2)
+    vec = HazardWorldVecEnv("budgetary", 2, seed=0)
+    with pytest.raises(RuntimeError, match="before reset"):
+        vec.step(np.zeros(2, dtype=int))
+    vec.reset()
+    with pytest.raises(ValueError, match="actions"):
+        vec.step(np.array([0, 7]))
+    with pytest.raises(ValueError, match="2 envs"):
+        vec.step(np.array([0, 1, 2]))
+
+
+def test_render_and_attributes():
+    vec = HazardWorldVecEnv("relational", 2, seed=0, render_mode="rgb_array")
+    vec.reset()
+    assert vec.render().shape == (416, 416, 3)
+    assert "mission:" in vec.render(mode="ansi")
+    assert len(vec.get_attr("object_map")) == 2 and vec.get_attr("constraint")[0].kind == "relational"
+    assert vec.env_is_wrapped(gym.Wrapper) == [False, False]
+
+
+def test_sb3_learns_on_the_vec_env():
+    vec = VecMonitor(HazardWorldVecEnv("budgetary", 4, seed=0))
+    model = PPO("MultiInputPolicy", vec, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    action, _ = model.predict(vec.reset(), deterministic=True)
+    assert action.shape == (4,)
