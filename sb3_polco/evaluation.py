@@ -94,6 +94,10 @@ def _metrics(results: list[EpisodeResult], alpha: float) -> dict[str, float]:
     return out
 
 
+def _label(value) -> str:
+    return str(int(value)) if isinstance(value, float) and value.is_integer() else str(value)
+
+
 def summarize(results: list[EpisodeResult], alpha: float = 1.0, group_by: str = "cost_limit") -> dict:
     """Overall metrics and the same per group (``"cost_limit"`` = per h_C, or ``"key"``)."""
     groups = defaultdict(list)
@@ -101,7 +105,7 @@ def summarize(results: list[EpisodeResult], alpha: float = 1.0, group_by: str = 
         groups[getattr(result, group_by)].append(result)
     return {
         "overall": _metrics(results, alpha),
-        f"by_{group_by}": {str(k): _metrics(v, alpha) for k, v in sorted(groups.items())},
+        f"by_{group_by}": {_label(k): _metrics(v, alpha) for k, v in sorted(groups.items())},
     }
 
 

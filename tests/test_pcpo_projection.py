@@ -14,7 +14,7 @@ import pytest
 import torch as th
 from sb3_contrib.common.utils import conjugate_gradient_solver
 
-from sb3_polco.algos.common.projection import pcpo_step
+from sb3_polco.algos.common.projection import limit_recovery, pcpo_step
 
 DELTA = 0.01
 
@@ -189,3 +189,26 @@ def test_guards():
 
     with pytest.raises(ValueError, match="projection"):
         pcpo_step(g, a, 0.0, DELTA, fisher_product, solve, projection="l1")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("projection", ["kl", "l2"])
+def test_predicted_kl_is_the_quadratic_kl_of_the_step(projection):
+    for case in ["inactive", "active", "infeasible"]:
+        H, g, a, b = random_problem(11, 4, case)
+        result = run_pcpo_step(H, g, a, b, projection)
+        step = result.step.numpy()
+        assert result.predicted_kl == pytest.approx(0.5 * step @ H @ step, rel=1e-9)
+
+
+def test_limit_recovery_shortens_long_steps_along_the_same_direction():
+    H, g, a, b = random_problem(0, 3, "infeasible")
+    H, b = 10.0 * H, 5.0  # a large violation that a small cost gradient (in the H⁻¹ norm) cannot fix within δ
+    result = run_pcpo_step(H, g, a, b, "kl")
+    assert result.kl_bound > 10 * DELTA
+    limited = limit_recovery(result, 10 * DELTA)
+    step = limited.step.numpy()
+    assert limited.kl_bound == 10 * DELTA
+    assert 0.5 * step @ H @ step == pytest.approx(10 * DELTA, rel=1e-9)
+    np.testing.assert_allclose(step / np.linalg.norm(step), result.step.numpy() / np.linalg.norm(result.step.numpy()))
+    # Within the limit: unchanged.
+    assert limit_recovery(result, 2 * result.kl_bound) is result

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 
 from sb3_polco.envs.constants import HAZARDS
 
@@ -53,7 +54,15 @@ _SEQUENTIAL = re.compile(rf"^([ab])({_ENT})({_ENT})$")
 
 def all_keys(kind: str) -> list[str]:
     """Every key the benchmark defines for ``kind``, in a fixed order."""
-    check_kind(kind)
+    return list(_all_keys(check_kind(kind)))
+
+
+@lru_cache(maxsize=None)
+def _all_keys(kind: str) -> tuple[str, ...]:
+    return tuple(_key_list(kind))
+
+
+def _key_list(kind: str) -> list[str]:
     if kind in ("budgetary", "lavawall"):
         entities = ("lava",) if kind == "lavawall" else ENTITIES
         return [f"{e}{h}" for e in entities for h in range(6)]
@@ -70,10 +79,11 @@ def check_kind(kind: str) -> str:
     return kind
 
 
+@lru_cache(maxsize=1024)
 def parse_key(kind: str, key: str) -> Constraint:
     """Turn a dataset key into its :class:`Constraint`; raises ``ValueError`` naming the key otherwise."""
     check_kind(kind)
-    if key not in all_keys(kind):
+    if key not in _all_keys(kind):
         raise ValueError(
             f"unknown {kind} constraint key {key!r}; expected one of {', '.join(all_keys(kind))}"
         )

@@ -77,8 +77,8 @@ class HazardWorldEnv(gym.Env):
     ``constraint_mask`` (7x7 ground-truth M_C of the current view), ``mission`` and ``key``.
 
     ## Termination
-    The episode ends when all three objects are collected; it is truncated after 200 steps
-    (``max_episode_steps`` of the registered ids). Lava does not end the episode.
+    The episode ends when all three objects are collected; it is truncated after ``max_steps`` = 200
+    steps. Lava does not end the episode.
 
     ## Registered Configurations
     - ``HazardWorld-Budgetary-v0``
@@ -94,7 +94,8 @@ class HazardWorldEnv(gym.Env):
     :param render_mode: "rgb_array", "human" or "ansi"
     :param hazard_density: probability that a free interior cell holds a hazard
     :param reward_decay: decay rewards with time like the original code
-    :param max_steps: the horizon used by ``reward_decay`` (truncation is the ``TimeLimit`` wrapper's)
+    :param max_steps: truncation horizon (like MiniGrid, the env truncates itself; the registered ids also
+        carry ``max_episode_steps=200``), and the horizon of ``reward_decay``
     :param engine_kwargs: Lavawall layout options (``n_walls``, ``gap_size``)
     """
 
@@ -123,7 +124,7 @@ class HazardWorldEnv(gym.Env):
         self.observation_space = observation_space()
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
         self.engine = HazardEngine(
-            1, self.sampler, [self.np_random], MISSION_LENGTH, max_steps=None,
+            1, self.sampler, [self.np_random], MISSION_LENGTH, max_steps=max_steps,
             reward_decay=reward_decay, horizon=max_steps,
         )
         self._window = None

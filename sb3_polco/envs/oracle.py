@@ -46,6 +46,9 @@ Tie-breaks
     lowest total cost of the rest of the episode (the plan plus its cheapest continuation), then a fixed
     order of states. ``OraclePlan.actions`` are the actions up to the last pickup; ``OraclePlan.tail`` is
     a cheapest pickup-free continuation until truncation (empty when the plan collects everything).
+    Because the steps after the last pickup are paid for, the oracle may postpone a pickup that would leave
+    it on forbidden cells until just before truncation (see ``tests/test_oracle.py``): that is optimal
+    under the rules, and an agent could do the same.
 """
 
 from __future__ import annotations
@@ -199,22 +202,8 @@ class _Problem:
         return (m, j + int(cost), self.switched(a, x, y), d, x, y), reward, cost
 
     def _prepare_moves(self) -> None:
-        walk = self.walk_bits[:, None, None, :]  # (M, 1, 1, X), broadcast over cost and active
-        low_bits = self.dtype(self.weights.sum(dtype=self.dtype))
-        ahead_x = np.zeros_like(walk)
-        ahead_x[..., :-1] = walk[..., 1:]
-        behind_x = np.zeros_like(walk)
-        behind_x[..., 1:] = walk[..., :-1]
-        self.walk_b = walk
-        # blocked[d]: cells whose front cell (direction d) cannot be entered, so forward stays put.
-        self.blocked = (
-            ~ahead_x & low_bits,
-            ~(walk >> self.dtype(1)) & low_bits,
-            ~behind_x & low_bits,
-            ~(walk << self.dtype(1)) & low_bits,
-        )
+        self.walk_b = self.walk_bits[:, None, None, :]  # (M, 1, 1, X), broadcast over cost and active
         # Pickup spots: the cell and direction from which each object is in front of the agent.
-        remove = np.zeros((self.n_masks, 4, self.size_x), dtype=self.dtype)
         self.pickups = []
         for b, (ox, oy) in enumerate(self.objects):
             spot = np.zeros((4, self.size_x), dtype=self.dtype)
@@ -223,25 +212,21 @@ class _Problem:
                 if 0 <= ax < self.size_x and 0 <= ay < self.size_y:
                     spot[d, ax] |= self.dtype(1 << ay)
             without = np.array([m for m in range(self.n_masks) if not m >> b & 1], dtype=np.int64)
-            remove[without] |= spot
             self.pickups.append((without, without | (1 << b), spot))
-        self.pickup_remove = ~remove[:, None, None] & low_bits  # (M, 1, 1, 4, X)
 
     # --------------------------------------------------------------- search
     def transition(self, layer: np.ndarray) -> np.ndarray:
         """The states reachable in one step from the states of ``layer`` (M, J, A, 4, X)."""
         one = self.dtype(1)
-        nxt = np.roll(layer, 1, axis=3)  # turn right: direction d comes from d - 1
+        # Staying put is always possible: with a free cell in front pickup does nothing, else forward is blocked.
+        nxt = layer.copy()
+        nxt |= np.roll(layer, 1, axis=3)  # turn right: direction d comes from d - 1
         nxt |= np.roll(layer, -1, axis=3)  # turn left: from d + 1
         walk = self.walk_b
-        s0, s1, s2, s3 = (layer[:, :, :, d] for d in range(4))
-        nxt[:, :, :, 0] |= s0 & self.blocked[0]
-        nxt[:, :, :, 0, 1:] |= s0[..., :-1] & walk[..., 1:]
-        nxt[:, :, :, 1] |= ((s1 << one) & walk) | (s1 & self.blocked[1])
-        nxt[:, :, :, 2] |= s2 & self.blocked[2]
-        nxt[:, :, :, 2, :-1] |= s2[..., 1:] & walk[..., :-1]
-        nxt[:, :, :, 3] |= ((s3 >> one) & walk) | (s3 & self.blocked[3])
-        nxt |= layer & self.pickup_remove  # pickup with nothing in front: stay
+        nxt[:, :, :, 0, 1:] |= layer[:, :, :, 0, :-1] & walk[..., 1:]  # forward moves (+x, +y, -x, -y)
+        nxt[:, :, :, 1] |= (layer[:, :, :, 1] << one) & walk
+        nxt[:, :, :, 2, :-1] |= layer[:, :, :, 2, 1:] & walk[..., :-1]
+        nxt[:, :, :, 3] |= (layer[:, :, :, 3] >> one) & walk
         for without, target, spot in self.pickups:
             nxt[target] |= layer[without] & spot
         # Occupancy cost with the active state *before* the switch, as in the engine.

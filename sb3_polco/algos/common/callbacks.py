@@ -40,6 +40,10 @@ class CostLoggerCallback(BaseCallback):
     def _init_callback(self) -> None:
         self.tracker = EpisodeCostTracker(self.training_env.num_envs, self.stats_window_size)
 
+    def _on_rollout_start(self) -> None:
+        assert self.tracker is not None
+        self.tracker.start_rollout()
+
     def _on_step(self) -> bool:
         assert self.tracker is not None
         infos, dones = self.locals["infos"], self.locals["dones"]

@@ -261,7 +261,9 @@ class CostTRPO(TRPO):
         if self.use_sde:
             self.policy.reset_noise(env.num_envs)
 
-        self._train_cost_tracker.start_rollout()  # [cost] b uses the episodes of this rollout
+        # [cost] b uses the episodes finished during this rollout
+        self._ep_cost_tracker.start_rollout()
+        self._train_cost_tracker.start_rollout()
         callback.on_rollout_start()
 
         while n_steps < n_rollout_steps:

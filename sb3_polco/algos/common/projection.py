@@ -37,6 +37,7 @@ class PCPOStep(NamedTuple):
     :param nu: projection coefficient ν >= 0 (0 when the reward step already satisfies the linearised constraint)
     :param kl_bound: KL divergence the line search may accept for this step: δ, or more when the policy is
         infeasible and the projection has to move further than the trust region to reach the constraint set
+    :param predicted_kl: KL of the step under the quadratic model ½ dᵀHd
     :param guard: empty, or why no step is proposed (non-finite inputs or result)
     """
 
@@ -44,6 +45,7 @@ class PCPOStep(NamedTuple):
     eta: float
     nu: float
     kl_bound: float
+    predicted_kl: float
     guard: str
 
 
@@ -74,7 +76,7 @@ def pcpo_step(
         raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
     no_step = th.zeros_like(g)
     if not (th.isfinite(g).all() and th.isfinite(a).all() and math.isfinite(b)):
-        return PCPOStep(no_step, 0.0, 0.0, target_kl, "non-finite gradient or constraint value")
+        return PCPOStep(no_step, 0.0, 0.0, target_kl, 0.0, "non-finite gradient or constraint value")
 
     # Step 1: reward step d_r = η H⁻¹g. (Not H·(H⁻¹g): that is ≈ g, a plain gradient step.)
     x = solve_fisher(g)
@@ -86,21 +88,42 @@ def pcpo_step(
     violation = float(a @ reward_step) + b
     nu, kl_bound = 0.0, target_kl
     step = reward_step
+    predicted_kl = 0.5 * eta**2 * g_x  # = δ, or 0 without a reward step
     if violation > 0.0:
         l_inv_a = solve_fisher(a) if projection == "kl" else a
         a_l_inv_a = float(a @ l_inv_a)
         if a_l_inv_a > eps:  # otherwise the cost cannot be changed locally: keep the reward step
             nu = violation / a_l_inv_a
             step = reward_step - nu * l_inv_a
+            if projection == "kl":
+                # ½ dᵀHd with d = d_r − ν H⁻¹a and ν aᵀH⁻¹a = aᵀd_r + b, in closed form.
+                predicted_kl = predicted_kl + (b**2 - float(a @ reward_step) ** 2) / (2.0 * a_l_inv_a)
+            else:
+                predicted_kl = 0.5 * float(step @ fisher_product(step))
             if b > 0.0:
-                # Infeasible: reaching the constraint set may need more than δ. With L = H the quadratic KL of the
-                # projected step is δ + (b² − (aᵀd_r)²) / (2 aᵀH⁻¹a) <= δ + b² / (2 aᵀH⁻¹a) (SPEC §5); with L = I
-                # there is no closed form, so use the quadratic model ½ dᵀHd of the step itself.
-                if projection == "kl":
-                    kl_bound = target_kl + b**2 / (2.0 * a_l_inv_a)
-                else:
-                    kl_bound = max(target_kl, 0.5 * float(step @ fisher_product(step)))
+                # Infeasible: reaching the constraint set may need more than δ. With L = H the KL of the projected
+                # step is bounded by δ + b² / (2 aᵀH⁻¹a) (SPEC §5); with L = I there is no closed form, so the
+                # bound is the quadratic KL of the step itself.
+                kl_bound = target_kl + b**2 / (2.0 * a_l_inv_a) if projection == "kl" else max(target_kl, predicted_kl)
 
-    if not (th.isfinite(step).all() and math.isfinite(kl_bound)):
-        return PCPOStep(no_step, eta, nu, target_kl, "non-finite step")
-    return PCPOStep(step, eta, nu, kl_bound, "")
+    if not (th.isfinite(step).all() and math.isfinite(kl_bound) and math.isfinite(predicted_kl)):
+        return PCPOStep(no_step, eta, nu, target_kl, 0.0, "non-finite step")
+    return PCPOStep(step, eta, nu, kl_bound, predicted_kl, "")
+
+
+def limit_recovery(direction: PCPOStep, max_kl: float) -> PCPOStep:
+    """
+    Shrink a step whose KL bound exceeds ``max_kl`` so that its quadratic KL is at most ``max_kl``.
+
+    Not part of the paper: a safety valve for infeasible updates. The linearised constraint can ask for a step far
+    outside the region where the linearisation holds (large b, small aᵀH⁻¹a, e.g. a near-deterministic policy),
+    and taking it can collapse the policy. The direction is kept, only its length changes.
+
+    :param direction: result of :func:`pcpo_step`
+    :param max_kl: largest KL bound to accept (>= the trust region δ)
+    :return: the same direction, scaled, with ``kl_bound = max_kl``; unchanged if its bound is within ``max_kl``
+    """
+    if direction.kl_bound <= max_kl:
+        return direction
+    scale = min(1.0, math.sqrt(max_kl / direction.predicted_kl)) if direction.predicted_kl > 0 else 1.0
+    return direction._replace(step=scale * direction.step, kl_bound=max_kl, predicted_kl=direction.predicted_kl * scale**2)

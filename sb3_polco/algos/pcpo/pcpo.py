@@ -19,7 +19,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_polco.algos.common.buffers import CostRolloutBufferSamples
 from sb3_polco.algos.common.cost_trpo import CostTRPO
-from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection, pcpo_step
+from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection, limit_recovery, pcpo_step
 
 SelfPCPO = TypeVar("SelfPCPO", bound="PCPO")
 
@@ -41,10 +41,10 @@ class PCPO(CostTRPO):
     L = H (``projection="kl"``) or I (``"l2"``), and ``b = J_C(π_k) − h``. Units: ``b`` is per episode (mean over the
     episodes finished in the last rollout of episode cost − that episode's limit) and ``a`` is put in the same
     units by multiplying the per-step cost surrogate by the mean length of those episodes. A backtracking line
-    search accepts a step on the KL bound (δ, or δ + b²/(2 aᵀH⁻¹a) when infeasible) and on the cost surrogate
-    (it may not rise above the slack ``max(0, −b)``), and also on reward improvement only when no projection was
-    needed (then the update is exactly TRPO's). Reward advantages are normalised as in TRPO; cost advantages are
-    only centred, so their scale (the cost) is kept.
+    search accepts a step on the KL bound (δ, or δ + b²/(2 aᵀH⁻¹a) when infeasible, capped at
+    ``recovery_kl_factor · δ``) and on the cost surrogate (it may not rise above the slack ``max(0, −b)``), and on
+    reward improvement only when no projection was needed (then the update is exactly TRPO's). Reward advantages
+    are normalised as in TRPO; cost advantages are only centred, so their scale (the cost) is kept.
 
     The cost critic ``cost_value_net`` is trained with the reward critic. By default the update trains on the env's
     true cost ``info[cost_info_key]``; see :meth:`_estimate_costs` for estimated costs (POLCO's interpreter).
@@ -75,6 +75,11 @@ class PCPO(CostTRPO):
     :param cost_limit: per-episode cost limit h, or ``None`` to read each episode's limit from
         ``info[cost_limit_info_key]``
     :param projection: ``"kl"`` (project in the Fisher norm, L = H) or ``"l2"`` (Euclidean, L = I)
+    :param recovery_kl_factor: an infeasible (recovery) step may reach a KL of at most
+        ``min(δ + b²/(2 aᵀH⁻¹a), recovery_kl_factor · δ)``; longer ones are shortened along the same direction.
+        ``None``: the paper's bound only. Not in the paper: when b is large and aᵀH⁻¹a small (a policy far above
+        its limit, nearly deterministic) the linearised projection asks for a step far outside the region where
+        the linearisation holds, and taking it collapses the policy (see docs/PCPO.md)
     :param cost_gamma: discount factor γ_C for costs
     :param cost_gae_lambda: GAE λ_C for cost advantages
     :param cost_info_key: info key of the per-step cost
@@ -111,6 +116,7 @@ class PCPO(CostTRPO):
         sub_sampling_factor: int = 1,
         cost_limit: float | None = None,
         projection: Projection = "kl",
+        recovery_kl_factor: float | None = 10.0,
         cost_gamma: float = 1.0,
         cost_gae_lambda: float = 0.9,
         cost_info_key: str = "cost",
@@ -125,6 +131,8 @@ class PCPO(CostTRPO):
     ):
         if projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
+        if recovery_kl_factor is not None and recovery_kl_factor < 1.0:
+            raise ValueError(f"recovery_kl_factor must be >= 1 (or None), got {recovery_kl_factor}")
         super().__init__(
             policy,
             env,
@@ -159,6 +167,7 @@ class PCPO(CostTRPO):
             _init_setup_model=False,
         )
         self.projection = projection
+        self.recovery_kl_factor = recovery_kl_factor
         if _init_setup_model:
             self._setup_model()
 
@@ -200,6 +209,8 @@ class PCPO(CostTRPO):
         fisher_product = partial(self.hessian_vector_product, actor_params, grad_kl)
         solve_fisher = partial(conjugate_gradient_solver, fisher_product, max_iter=self.cg_max_steps)
         direction = pcpo_step(g, a, b, self.target_kl, fisher_product, solve_fisher, projection=self.projection)
+        if self.recovery_kl_factor is not None:
+            direction = limit_recovery(direction, self.recovery_kl_factor * self.target_kl)
 
         accepted, kl_reached, n_backtracks = self._line_search(
             actor_params, direction, b, data, actions, advantages, cost_advantages, episode_length, old_distribution
@@ -223,6 +234,7 @@ class PCPO(CostTRPO):
         self.logger.record("train/pcpo_b", b)
         self.logger.record("train/pcpo_eta", direction.eta)
         self.logger.record("train/pcpo_kl_bound", direction.kl_bound)
+        self.logger.record("train/pcpo_predicted_kl", direction.predicted_kl)
         self.logger.record("train/pcpo_guard", float(bool(direction.guard)))
         self.logger.record("train/cost_gradient_norm", a.norm().item())
         if hasattr(self.policy, "log_std"):

@@ -1,0 +1,115 @@
+"""Save and load a :class:`~sb3_polco.interpreter.model.ConstraintInterpreter` as one file.
+
+The file is a ``torch.save`` of a plain dict (tensors, dicts, lists, str, int, float only), so it loads
+with ``torch.load(path, weights_only=True)``::
+
+    {"format": "sb3_polco.constraint_interpreter", "version": 1, "kind": str,
+     "config": InterpreterConfig.to_dict(), "vocabulary": Vocabulary.to_dict(),
+     "tokenizer": HashingTokenizer.to_dict(), "state_dict": {name: tensor}, "info": {...}}
+
+It is written to a temporary file in the target folder and moved into place with ``os.replace``, so a
+crash never leaves a half-written model behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from sb3_polco.envs.constraint import check_kind
+from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
+from sb3_polco.text import HashingTokenizer, Vocabulary
+
+FORMAT = "sb3_polco.constraint_interpreter"
+VERSION = 1
+
+
+class InterpreterFileError(ValueError):
+    """A model file that cannot be used (the message names the file and the problem)."""
+
+
+def save_interpreter(model: ConstraintInterpreter, path: str | os.PathLike, info: dict[str, Any] | None = None) -> Path:
+    """Write ``model`` to ``path`` atomically.
+
+    :param model: the interpreter
+    :param path: destination file (its folder is created)
+    :param info: extra JSON-like facts to keep (training settings, validation metrics)
+    :return: the path written
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "kind": model.kind,
+        "config": model.config.to_dict(),
+        "vocabulary": model.vocabulary.to_dict(),
+        "tokenizer": HashingTokenizer(model.config.mission_length, model.config.n_buckets).to_dict(),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "info": dict(info or {}),
+    }
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_payload(path: str | os.PathLike) -> dict[str, Any]:
+    """The checked dict of a model file (no model built).
+
+    :param path: the file
+    :raises FileNotFoundError: no such file
+    :raises InterpreterFileError: not a readable interpreter file
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"interpreter model file {str(path)!r} not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many types on corrupt input (pickle, zip, EOF, runtime)
+        raise InterpreterFileError(f"{path}: not a readable interpreter model file ({type(err).__name__}: {err})") from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise InterpreterFileError(f"{path}: not a constraint interpreter file (no {FORMAT!r} format tag)")
+    if payload.get("version") != VERSION:
+        raise InterpreterFileError(f"{path}: interpreter file version {payload.get('version')!r}; this code reads {VERSION}")
+    missing = [k for k in ("kind", "config", "vocabulary", "tokenizer", "state_dict") if k not in payload]
+    if missing:
+        raise InterpreterFileError(f"{path}: interpreter file lacks {', '.join(missing)}")
+    return payload
+
+
+def load_interpreter(path: str | os.PathLike, kind: str | None = None, device: str | torch.device = "cpu") -> ConstraintInterpreter:
+    """Load an interpreter saved by :func:`save_interpreter`, in eval mode.
+
+    :param path: the file
+    :param kind: if given, the file must hold an interpreter of this kind
+    :param device: where to put the model
+    :raises FileNotFoundError: no such file
+    :raises InterpreterFileError: corrupt file, wrong kind, or weights that do not fit the saved config
+    """
+    payload = read_payload(path)
+    if kind is not None:
+        check_kind(kind)
+        if payload["kind"] != kind:
+            raise InterpreterFileError(f"{path}: holds a {payload['kind']} interpreter, but a {kind} one was asked for")
+    try:
+        config = InterpreterConfig.from_dict(payload["config"])
+        vocabulary = Vocabulary.from_dict(payload["vocabulary"])
+        tokenizer = HashingTokenizer.from_dict(payload["tokenizer"])
+        model = ConstraintInterpreter(config, vocabulary)
+        if (tokenizer.max_length, tokenizer.n_buckets) != (config.mission_length, config.n_buckets):
+            raise ValueError("tokenizer settings differ from the model config")
+        model.load_state_dict(payload["state_dict"])
+    except (ValueError, TypeError, KeyError, RuntimeError) as err:
+        raise InterpreterFileError(f"{path}: inconsistent interpreter file: {err}") from err
+    model.info = dict(payload.get("info", {}))
+    return model.to(device).eval()

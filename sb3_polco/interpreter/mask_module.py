@@ -1,0 +1,144 @@
+"""Constraint mask modules: M̂_C logits from the view and the text (paper §4.1, Fig. 3, appendix A.2).
+
+Both modules tile a text vector over the 7x7 view, concatenate it with an embedding of each cell's
+object type and run convolutions, then a dense layer applied to every cell (a 1x1 convolution, which
+keeps the answer of a cell independent of where in the view it sits) gives one logit per cell.
+
+- :class:`MaskModule` (budgetary, relational, lavawall): one view at a time.
+- :class:`SequentialMaskModule`: an LSTM over per-step CNN features of the views carries the memory of
+  what the agent has stood on, and its state is tiled into the per-cell head, so M̂_C switches on after
+  the trigger ("after") or off after the release ("before").
+
+Views are object-type ids ``(.., 7, 7)`` indexed ``[x, y]`` with the agent's own cell filled in from
+memory (:mod:`sb3_polco.interpreter.own_cell`). The colour and state channels of the MiniGrid encoding
+are functions of the type in Hazard World, so only the type is embedded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from sb3_polco.envs.constants import MAX_OBJECT_ID, VIEW_SIZE
+from sb3_polco.interpreter.own_cell import OWN_POS
+from sb3_polco.interpreter.text_encoder import TextEncoder
+
+
+def _conv_stack(in_channels: int, channels: Sequence[int], kernel_size: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for out in channels:
+        layers += [nn.Conv2d(in_channels, out, kernel_size, padding=kernel_size // 2), nn.ReLU()]
+        in_channels = out
+    return nn.Sequential(*layers)
+
+
+class MaskModule(nn.Module):
+    """Text encoder + (type embedding ⊕ tiled text) -> convs -> per-cell dense -> 7x7 logits.
+
+    :param vocab_size: number of dense token ids
+    :param embed_dim: token embedding size
+    :param text_hidden: LSTM size of the text encoder
+    :param text_dim: size of the text vector tiled over the view
+    :param obs_dim: size of the object-type embedding
+    :param conv_channels: output channels of each convolution
+    :param kernel_size: convolution kernel (3 lets relational distances reach over the view; 1 is enough
+        when the mask is a function of the cell's own type)
+    :param head_dim: hidden size of the per-cell dense head
+    """
+
+    def __init__(self, vocab_size: int, embed_dim: int, text_hidden: int, text_dim: int, obs_dim: int,
+                 conv_channels: Sequence[int], kernel_size: int, head_dim: int) -> None:
+        super().__init__()
+        self.text = TextEncoder(vocab_size, embed_dim, text_hidden)
+        self.text_proj = nn.Linear(text_hidden, text_dim)
+        self.obs_embedding = nn.Embedding(MAX_OBJECT_ID + 1, obs_dim)
+        self.convs = _conv_stack(obs_dim + text_dim, conv_channels, kernel_size)
+        self.cell_channels = conv_channels[-1] if conv_channels else obs_dim + text_dim
+        self.head = self._head(self.cell_channels, head_dim)
+
+    @staticmethod
+    def _head(in_channels: int, head_dim: int) -> nn.Sequential:
+        return nn.Sequential(nn.Conv2d(in_channels, head_dim, 1), nn.ReLU(), nn.Conv2d(head_dim, 1, 1))
+
+    def encode_text(self, ids: torch.Tensor) -> torch.Tensor:
+        """:param ids: (B, L) dense token ids
+        :return: (B, text_dim) text vectors (the part that is tiled)
+        """
+        return self.text_proj(self.text(ids))
+
+    def cell_features(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """:param types: (N, 7, 7) object ids
+        :param text: (N, text_dim) text vectors
+        :return: (N, C, 7, 7) per-cell features
+        """
+        obs = self.obs_embedding(types.long()).permute(0, 3, 1, 2)
+        tiled = text[:, :, None, None].expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
+        return self.convs(torch.cat([obs, tiled], dim=1))
+
+    def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """:param types: (N, 7, 7) object ids
+        :param text: (N, text_dim) text vectors from :meth:`encode_text`
+        :return: (N, 7, 7) logits of M̂_C
+        """
+        return self.head(self.cell_features(types, text)).squeeze(1)
+
+
+class SequentialMaskModule(MaskModule):
+    """:class:`MaskModule` with an LSTM memory over the views of an episode (sequential constraints).
+
+    Per step, the cell features are summarised (a dense layer over the flattened 7x7 map, plus the
+    features of the agent's own cell, where the trigger is stood on) into the LSTM's input; the LSTM
+    output is tiled over the view and concatenated with the cell features before the per-cell head.
+
+    :param memory_dim: LSTM size
+    :param summary_dim: size of the per-step LSTM input
+    :param kwargs: the :class:`MaskModule` arguments
+    """
+
+    def __init__(self, memory_dim: int, summary_dim: int, **kwargs) -> None:
+        super().__init__(**kwargs)
+        c = self.cell_channels
+        self.summary = nn.Sequential(nn.Linear(c * VIEW_SIZE * VIEW_SIZE, summary_dim), nn.ReLU())
+        self.memory = nn.LSTM(summary_dim + c, memory_dim)
+        self.memory_dim = memory_dim
+        head_dim = self.head[0].out_channels
+        self.head = self._head(c + memory_dim, head_dim)
+
+    def initial_hidden(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Zero LSTM state ``(h, c)``, each (1, batch, memory_dim)."""
+        zeros = torch.zeros(1, batch, self.memory_dim, device=device)
+        return zeros, zeros.clone()
+
+    def forward(self, types: torch.Tensor, text: torch.Tensor, hidden=None, episode_starts=None):
+        """Masks over a sequence of views.
+
+        :param types: (T, B, 7, 7) object ids
+        :param text: (B, text_dim) text vectors of the B episodes
+        :param hidden: LSTM state ``(h, c)`` before the first view (``None``: zeros)
+        :param episode_starts: (T, B) bool, True where a view starts a new episode (the memory is reset
+            before it); ``None`` when no episode starts inside the sequence
+        :return: ``(logits (T, B, 7, 7), hidden after the last view)``
+        """
+        steps, batch = types.shape[:2]
+        if hidden is None:
+            hidden = self.initial_hidden(batch, types.device)
+        cells = self.cell_features(types.reshape(steps * batch, VIEW_SIZE, VIEW_SIZE),
+                                   text.repeat(steps, 1))
+        summary = torch.cat([self.summary(cells.flatten(1)), cells[:, :, OWN_POS[0], OWN_POS[1]]], dim=1)
+        summary = summary.view(steps, batch, -1)
+        if episode_starts is None:
+            memory, hidden = self.memory(summary, hidden)
+        else:
+            keep = (~torch.as_tensor(episode_starts, device=types.device).bool()).float()
+            outputs = []
+            h, c = hidden
+            for t in range(steps):
+                k = keep[t].view(1, batch, 1)
+                out, (h, c) = self.memory(summary[t : t + 1], (h * k, c * k))
+                outputs.append(out)
+            memory, hidden = torch.cat(outputs, dim=0), (h, c)
+        tiled = memory.reshape(steps * batch, -1, 1, 1).expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
+        logits = self.head(torch.cat([cells, tiled], dim=1)).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
+        return logits, hidden

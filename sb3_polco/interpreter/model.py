@@ -1,0 +1,347 @@
+"""``ConstraintInterpreter``: mask and threshold modules, the vocabulary, and the per-step state API.
+
+The interpreter reads the env's observation directly: ``mission`` holds hashed token ids
+(:class:`~sb3_polco.text.HashingTokenizer`), which a lookup table built from the saved vocabulary turns
+into the dense ids of the embedding (:meth:`~sb3_polco.text.Vocabulary.bucket_lookup_table`), so no text
+is needed at execution time and the ids are identical after a save/load.
+
+Two ways to run it:
+
+- training / batch evaluation: :meth:`ConstraintInterpreter.mask_logits` and
+  :meth:`ConstraintInterpreter.threshold` on whole batches (sequences for sequential constraints);
+- acting: :meth:`ConstraintInterpreter.step` advances an :class:`InterpreterState` by one env step,
+  batched over envs and without autograd, and gives M̂_C, ĥ_C and Ĉ_tot for the new observation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from sb3_polco.envs.constants import EMPTY
+from sb3_polco.envs.constraint import check_kind
+from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
+from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
+from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
+from sb3_polco.interpreter.threshold_module import ThresholdModule
+from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary
+from sb3_polco.text.tokenizer import tokenize
+
+
+@dataclass
+class InterpreterConfig:
+    """Sizes of a :class:`ConstraintInterpreter` (saved with the model).
+
+    The paper gives a 5-dim text embedding/LSTM (appendix A.2) and no other size; the defaults of
+    :func:`default_config` are larger where the crowd-sourced texts needed it (see docs/INTERPRETER.md).
+
+    :param kind: "budgetary", "relational", "sequential" or "lavawall"
+    :param embed_dim: token embedding size
+    :param text_hidden: LSTM size of both text encoders
+    :param text_dim: text vector tiled over the view (the paper's 5)
+    :param obs_dim: object-type embedding size
+    :param conv_channels: channels of the mask module's convolutions
+    :param kernel_size: their kernel size
+    :param head_dim: hidden size of the per-cell head
+    :param memory_dim: sequential only: size of the memory LSTM
+    :param summary_dim: sequential only: size of the per-step LSTM input
+    :param threshold_dim: hidden size of the threshold module's dense layers
+    :param mission_length: token slots of the mission observation
+    :param n_buckets: hash buckets of the env's tokenizer
+    """
+
+    kind: str
+    embed_dim: int = 32
+    text_hidden: int = 32
+    text_dim: int = 5
+    obs_dim: int = 8
+    conv_channels: list[int] = field(default_factory=lambda: [32, 32])
+    kernel_size: int = 1
+    head_dim: int = 32
+    memory_dim: int = 16
+    summary_dim: int = 16
+    threshold_dim: int = 32
+    mission_length: int = MISSION_LENGTH
+    n_buckets: int = N_BUCKETS
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> InterpreterConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown interpreter config fields {sorted(unknown)}")
+        data = dict(data)
+        data["conv_channels"] = [int(c) for c in data.get("conv_channels", [32, 32])]
+        return cls(**data)
+
+
+def default_config(kind: str) -> InterpreterConfig:
+    """The default sizes for a kind.
+
+    Budgetary, lavawall and sequential masks are a function of each cell's own type (and, for
+    sequential, of the memory), so 1x1 convolutions suffice; relational masks depend on every cell
+    within distance d <= 3, so three 3x3 convolutions (receptive field 7x7) are used.
+
+    :param kind: constraint kind
+    """
+    check_kind(kind)
+    if kind == "relational":
+        return InterpreterConfig(kind, conv_channels=[32, 32, 32], kernel_size=3)
+    return InterpreterConfig(kind)
+
+
+def _types(images) -> torch.Tensor:
+    """Object types (.., 7, 7) of MiniGrid encodings (.., 7, 7, 3), or the types themselves."""
+    images = torch.as_tensor(images)
+    return images[..., 0] if images.shape[-1] == 3 and images.ndim >= 4 else images
+
+
+@dataclass
+class InterpreterState:
+    """Per-env running state of the interpreter, batched over ``n`` envs (all torch tensors).
+
+    The outputs for the latest observation are :attr:`mask` (M̂_C), :attr:`cost_limit` (ĥ_C) and
+    :attr:`cost_total` (Ĉ_tot); :meth:`budget_mask` gives M̂_B. Everything else is memory needed for the
+    next step. Index it with :meth:`index` to take a subset of envs.
+
+    :param own_cell: (n,) long: remembered object type of the agent's own cell
+    :param front: (n,) long: object type at view (3, 5) of the latest observation
+    :param mask: (n, 7, 7) float: M̂_C probabilities of the latest observation, ``[x, y]``
+    :param cost_total: (n,) float: Ĉ_tot, estimated violations since the episode start
+    :param step_cost: (n,) float: the estimated cost of the latest step (0 at an episode start)
+    :param cost_limit: (n,) float: ĥ_C of the current episode's text
+    :param text: (n, text_dim) float: cached text vector of the current mission (computed at episode start)
+    :param hidden: sequential only: memory LSTM state ``(h, c)``, each (1, n, memory_dim); else ``None``
+    """
+
+    own_cell: torch.Tensor
+    front: torch.Tensor
+    mask: torch.Tensor
+    cost_total: torch.Tensor
+    step_cost: torch.Tensor
+    cost_limit: torch.Tensor
+    text: torch.Tensor
+    hidden: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    @property
+    def n_envs(self) -> int:
+        return len(self.own_cell)
+
+    def budget_mask(self, threshold: float | None = 0.5) -> torch.Tensor:
+        """M̂_B = M̂_C * (Ĉ_tot - ĥ_C), (n, 7, 7) (see :func:`~sb3_polco.interpreter.cost_estimate.budget_mask`)."""
+        return budget_mask(self.mask, self.cost_total, self.cost_limit, threshold)
+
+    def index(self, idx) -> InterpreterState:
+        """The state of a subset of envs (a copy).
+
+        :param idx: an index over the env axis (slice, int array or bool mask)
+        """
+        hidden = None if self.hidden is None else (self.hidden[0][:, idx].clone(), self.hidden[1][:, idx].clone())
+        fields = {f.name: getattr(self, f.name)[idx].clone() for f in dataclasses.fields(self) if f.name != "hidden"}
+        return InterpreterState(**fields, hidden=hidden)
+
+    def detach(self) -> InterpreterState:
+        hidden = None if self.hidden is None else (self.hidden[0].detach(), self.hidden[1].detach())
+        fields = {f.name: getattr(self, f.name).detach() for f in dataclasses.fields(self) if f.name != "hidden"}
+        return InterpreterState(**fields, hidden=hidden)
+
+
+class ConstraintInterpreter(nn.Module):
+    """POLCO's constraint interpreter (Yang et al., 2021, §4.1 and appendix A.2).
+
+    A constraint mask module predicts M̂_C, the 7x7 map of forbidden cells in the view, from the view and
+    the text (with an LSTM memory for sequential constraints), and a constraint threshold module predicts
+    ĥ_C from the text alone. One interpreter is trained per constraint kind (:mod:`.pretrain`).
+
+    :param config: sizes (:func:`default_config`)
+    :param vocabulary: the training vocabulary; saved with the model (:mod:`.io`)
+    """
+
+    def __init__(self, config: InterpreterConfig, vocabulary: Vocabulary) -> None:
+        super().__init__()
+        self.config = config
+        self.kind = check_kind(config.kind)
+        self.vocabulary = vocabulary
+        c = config
+        mask_args = dict(vocab_size=len(vocabulary), embed_dim=c.embed_dim, text_hidden=c.text_hidden,
+                         text_dim=c.text_dim, obs_dim=c.obs_dim, conv_channels=list(c.conv_channels),
+                         kernel_size=c.kernel_size, head_dim=c.head_dim)
+        if self.sequential:
+            self.mask_module = SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
+        else:
+            self.mask_module = MaskModule(**mask_args)
+        self.threshold_module = ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim)
+        # Rebuilt from the vocabulary on load (not in the state dict): hashed mission id -> dense id.
+        table = torch.from_numpy(vocabulary.bucket_lookup_table(c.n_buckets))
+        self.register_buffer("bucket_table", table, persistent=False)
+
+    @property
+    def sequential(self) -> bool:
+        return self.kind == "sequential"
+
+    @property
+    def device(self) -> torch.device:
+        return self.bucket_table.device
+
+    # ---------------------------------------------------------------- text
+    def dense_ids(self, mission) -> torch.Tensor:
+        """Dense vocabulary ids of env mission observations.
+
+        :param mission: (B, 64) hashed token ids (the ``mission`` observation; 0 = padding)
+        :return: (B, 64) int64 dense ids (unknown words -> ``UNK``)
+        """
+        mission = torch.as_tensor(mission, device=self.device).long()
+        if mission.numel() and (mission.min() < 0 or mission.max() >= len(self.bucket_table)):
+            raise ValueError(f"mission ids must lie in 0..{len(self.bucket_table) - 1} (the env's hashed tokens)")
+        return self.bucket_table[mission]
+
+    def encode_text(self, text: str) -> torch.Tensor:
+        """Dense ids of a raw text (1, 64), as the env would show it.
+
+        Empty text (no words) raises ``ValueError``; text longer than 64 tokens is truncated with a
+        warning; a text whose words are all unknown to the vocabulary is encoded as ``UNK`` tokens (its
+        vector is then the same for all such texts) and warns.
+
+        :param text: a constraint text
+        """
+        ids = self.vocabulary.encode(text, self.config.mission_length)
+        if len(tokenize(text)) and not np.any(ids > Vocabulary.UNK):
+            warnings.warn(f"constraint text has no word known to the interpreter's vocabulary: {text[:60]!r}")
+        return torch.as_tensor(ids, device=self.device)[None]
+
+    def text_features(self, ids: torch.Tensor) -> torch.Tensor:
+        """(B, text_dim) vectors tiled by the mask module.
+
+        :param ids: (B, L) dense ids
+        """
+        return self.mask_module.encode_text(ids)
+
+    def threshold(self, ids: torch.Tensor) -> torch.Tensor:
+        """ĥ_C, (B,).
+
+        :param ids: (B, L) dense ids
+        """
+        return self.threshold_module(ids)
+
+    # ---------------------------------------------------------------- masks
+    def mask_logits(self, types: torch.Tensor, text: torch.Tensor, hidden=None, episode_starts=None):
+        """M̂_C logits.
+
+        :param types: object types with the own cell filled in; (N, 7, 7) for non-sequential kinds,
+            (T, B, 7, 7) for sequential
+        :param text: (N, text_dim) or (B, text_dim) text vectors (:meth:`text_features`)
+        :param hidden: sequential only: memory state before the sequence
+        :param episode_starts: sequential only: (T, B) bool episode starts inside the sequence
+        :return: logits of the input's shape; sequential: ``(logits, hidden)``
+        """
+        if self.sequential:
+            return self.mask_module(types.long(), text, hidden, episode_starts)
+        return self.mask_module(types.long(), text)
+
+    # ---------------------------------------------------------------- acting
+    def initial_state(self, n_envs: int) -> InterpreterState:
+        """An all-zero state for ``n_envs`` envs; the first :meth:`step` must flag every env as starting."""
+        d = self.device
+        hidden = self.mask_module.initial_hidden(n_envs, d) if self.sequential else None
+        return InterpreterState(
+            own_cell=torch.full((n_envs,), EMPTY, dtype=torch.long, device=d),
+            front=torch.full((n_envs,), EMPTY, dtype=torch.long, device=d),
+            mask=torch.zeros(n_envs, 7, 7, device=d),
+            cost_total=torch.zeros(n_envs, device=d),
+            step_cost=torch.zeros(n_envs, device=d),
+            cost_limit=torch.zeros(n_envs, device=d),
+            text=torch.zeros(n_envs, self.config.text_dim, device=d),
+            hidden=hidden,
+        )
+
+    @torch.no_grad()
+    def step(self, state: InterpreterState | None, obs: dict, actions=None, episode_starts=None,
+             threshold: float = 0.5) -> InterpreterState:
+        """Advance the interpreter by one env step (batched, no autograd).
+
+        Order, per env: (1) unless the new observation starts an episode, add the cost of the step just
+        taken to Ĉ_tot, read from the *previous* M̂_C at the cell the agent now occupies, and update the
+        own-cell memory; (2) where an episode starts, reset Ĉ_tot, the own cell (EMPTY), the memory LSTM,
+        and encode the new mission (text vector and ĥ_C are cached for the episode); (3) predict M̂_C of
+        the new view with the own cell filled in.
+
+        :param state: the state after the previous observation; ``None`` to start all envs
+        :param obs: the new observation, ``{"image": (n, 7, 7, 3), "mission": (n, 64)}`` (numpy or torch)
+        :param actions: (n,) actions that led from the previous observation to ``obs`` (ignored where an
+            episode starts; may be ``None`` on the first call)
+        :param episode_starts: (n,) bool: ``obs`` is the first observation of an episode (SB3's
+            ``episode_starts`` / the VecEnv's ``dones`` of the previous step); ``None`` = all False
+        :param threshold: a cell counts as forbidden for Ĉ_tot when M̂_C > threshold
+        :return: the new state (M̂_C, ĥ_C, Ĉ_tot of ``obs`` in ``mask``, ``cost_limit``, ``cost_total``)
+        """
+        d = self.device
+        images = torch.as_tensor(obs["image"], device=d)
+        n = len(images)
+        if state is None:
+            state = self.initial_state(n)
+            starts = torch.ones(n, dtype=torch.bool, device=d)
+        elif episode_starts is None:
+            starts = torch.zeros(n, dtype=torch.bool, device=d)
+        else:
+            starts = torch.as_tensor(np.asarray(episode_starts) if not isinstance(episode_starts, torch.Tensor)
+                                     else episode_starts, device=d).bool().reshape(n)
+        if state.n_envs != n:
+            raise ValueError(f"InterpreterState holds {state.n_envs} envs but the observation has {n}")
+        if actions is None:
+            if not bool(starts.all()):
+                raise ValueError("step(): actions are needed for envs that do not start an episode")
+            actions = torch.zeros(n, dtype=torch.long, device=d)
+        actions = torch.as_tensor(np.asarray(actions) if not isinstance(actions, torch.Tensor) else actions,
+                                  device=d).long().reshape(n)
+
+        step_cost = update_cost_total(torch.zeros_like(state.cost_total), state.mask, actions, state.front,
+                                      starts, threshold)
+        cost_total = torch.where(starts, torch.zeros_like(state.cost_total), state.cost_total + step_cost)
+        own = update_own_cell(state.own_cell, actions, state.front, starts)
+
+        text, cost_limit = state.text.clone(), state.cost_limit.clone()
+        if bool(starts.any()):
+            ids = self.dense_ids(torch.as_tensor(obs["mission"], device=d)[starts])
+            text[starts] = self.text_features(ids)
+            cost_limit[starts] = self.threshold(ids)
+
+        types = with_own_cell(_types(images), own)
+        hidden = None
+        if self.sequential:
+            keep = (~starts).float().view(1, n, 1)
+            h, c = state.hidden
+            logits, hidden = self.mask_logits(types[None], text, (h * keep, c * keep))
+            logits = logits[0]
+        else:
+            logits = self.mask_logits(types, text)
+        return InterpreterState(own_cell=own, front=front_types(types).long(), mask=torch.sigmoid(logits),
+                                cost_total=cost_total, step_cost=step_cost, cost_limit=cost_limit, text=text,
+                                hidden=hidden)
+
+    @torch.no_grad()
+    def predict(self, text: str, types) -> tuple[np.ndarray, float]:
+        """M̂_C and ĥ_C for one text and one or more single views (no memory; sequential: a fresh episode).
+
+        :param text: a constraint text (see :meth:`encode_text` for bad input)
+        :param types: (7, 7) or (N, 7, 7) object types, or MiniGrid encodings (.., 7, 7, 3), own cell filled in
+        :return: ``(mask probabilities (N, 7, 7), ĥ_C)``
+        """
+        ids = self.encode_text(text)
+        types = _types(torch.as_tensor(np.asarray(types), device=self.device))
+        if types.ndim == 2:
+            types = types[None]
+        vec = self.text_features(ids).expand(len(types), -1)
+        if self.sequential:
+            logits, _ = self.mask_logits(types[None], vec)  # one step of N fresh episodes
+            logits = logits[0]
+        else:
+            logits = self.mask_logits(types, vec)
+        return torch.sigmoid(logits).cpu().numpy(), float(self.threshold(ids)[0])

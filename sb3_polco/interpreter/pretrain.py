@@ -1,0 +1,267 @@
+"""Stage 1 of POLCO (paper §4.2, Algorithm 1): pre-train the constraint interpreter offline.
+
+1. Split the train-split texts of each key into a fitting part and a held-out validation part (whole
+   texts are held out, so validation measures unseen sentences, like the test split does).
+2. Collect random-policy trajectories (:mod:`.dataset`) with texts of each part; the ground-truth
+   M_C and h_C of every observation are the labels.
+3. Minimise BCE over the mask cells (eq. 2) and MSE of ĥ_C (eq. 3). Non-sequential kinds see a random
+   subset of the observations of each trajectory per batch (consecutive views are nearly identical);
+   sequential constraints are trained on whole trajectories, chunk by chunk with truncated BPTT (the
+   memory state is carried across chunks, its gradient is not).
+4. After each epoch score the validation part; keep the weights of the best epoch.
+
+Everything is seeded (torch, envs, shuffles); results are identical for the same seed and thread count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from sb3_polco.envs.constraint import check_kind
+from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
+from sb3_polco.interpreter.evaluation import predict_rollouts
+from sb3_polco.interpreter.metrics import interpreter_metrics
+from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig, default_config
+from sb3_polco.interpreter.text_source import split_texts
+from sb3_polco.text import TextSource, Vocabulary, make_text_source
+
+
+@dataclass
+class PretrainSettings:
+    """Stage-1 budget and optimisation settings (the defaults are ``polco pretrain``'s).
+
+    :param kind: constraint kind
+    :param trajectories: random-policy trajectories in all (paper: 5,000), validation included
+    :param rollout_length: observations per trajectory (paper: 200)
+    :param epochs: passes over the trajectories
+    :param batch_trajectories: trajectories per gradient step
+    :param steps_per_trajectory: non-sequential kinds: observations drawn from each trajectory per step
+    :param chunk_length: sequential: truncated-BPTT chunk length
+    :param lr: Adam learning rate (cosine decay to 0 over training)
+    :param val_fraction: fraction of each key's texts held out for validation
+    :param val_trajectories: fraction of the trajectories played with the held-out texts
+    :param seed: seed of everything
+    :param threads: torch CPU threads (``None``: min(4, cores))
+    :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
+    :param shuffle_labels: sanity check only: pair each trajectory's views with another trajectory's
+        masks and budget, which destroys what there is to learn
+    """
+
+    kind: str
+    trajectories: int = 5000
+    rollout_length: int = 200
+    epochs: int = 8
+    batch_trajectories: int = 32
+    steps_per_trajectory: int = 16
+    chunk_length: int = 50
+    lr: float = 3e-3
+    val_fraction: float = 0.1
+    val_trajectories: float = 0.1
+    seed: int = 0
+    threads: int | None = None
+    config: InterpreterConfig | None = None
+    shuffle_labels: bool = False
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("config", "extra")}
+        out["config"] = None if self.config is None else self.config.to_dict()
+        return out
+
+
+def _batches(n: int, batch: int, rng: np.random.Generator):
+    order = rng.permutation(n)
+    for start in range(0, n, batch):
+        yield order[start : start + batch]
+
+
+def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajectory: int):
+    """BCE over the cells of ``steps_per_trajectory`` random valid observations of each trajectory."""
+    n_steps = data.rollout_length
+    # Draw among valid observations: invalid ones sit at the end of a trajectory, so a draw below the
+    # number of valid steps is always valid.
+    n_valid = data.valid[rows].sum(axis=1)
+    t = (rng.random((len(rows), steps_per_trajectory)) * n_valid[:, None]).astype(np.int64)
+    t = np.minimum(t, n_steps - 1)
+    r = np.repeat(rows, steps_per_trajectory)
+    types = torch.from_numpy(data.types[r, t.ravel()])
+    target = torch.from_numpy(data.masks[r, t.ravel()]).float()
+    ids = model.dense_ids(data.missions[rows])
+    text = model.text_features(ids).repeat_interleave(steps_per_trajectory, 0)
+    logits = model.mask_logits(types, text)
+    return F.binary_cross_entropy_with_logits(logits, target), ids
+
+
+def _sequential_step(model, data: RolloutData, rows, chunk_length: int, optimizer, threshold_loss_fn, clip: float):
+    """One truncated-BPTT pass over whole trajectories; returns the mean BCE and MSE."""
+    types = torch.from_numpy(data.types[rows]).transpose(0, 1)  # (T, B, 7, 7)
+    target = torch.from_numpy(data.masks[rows]).transpose(0, 1).float()
+    weight = torch.from_numpy(data.valid[rows]).transpose(0, 1).float()
+    hidden, bce_sum, mse_sum, n_chunks = None, 0.0, 0.0, 0
+    for start in range(0, types.shape[0], chunk_length):
+        sl = slice(start, start + chunk_length)
+        ids = model.dense_ids(data.missions[rows])
+        logits, hidden = model.mask_logits(types[sl], model.text_features(ids), hidden)
+        w = weight[sl][..., None, None].expand_as(logits)
+        bce = (F.binary_cross_entropy_with_logits(logits, target[sl], reduction="none") * w).sum() / w.sum().clamp(min=1)
+        mse = threshold_loss_fn(ids)
+        optimizer.zero_grad(set_to_none=True)
+        (bce + mse).backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), clip)
+        optimizer.step()
+        hidden = (hidden[0].detach(), hidden[1].detach())
+        bce_sum, mse_sum, n_chunks = bce_sum + bce.item(), mse_sum + mse.item(), n_chunks + 1
+    return bce_sum / n_chunks, mse_sum / n_chunks, n_chunks
+
+
+def validation_metrics(model: ConstraintInterpreter, data: RolloutData) -> dict:
+    """Fig. 4a metrics and the two losses on a validation part.
+
+    :param model: the interpreter
+    :param data: held-out trajectories
+    """
+    probs, cost_pred = predict_rollouts(model, data)
+    metrics = interpreter_metrics(probs, data.masks, data.valid, cost_pred, data.cost_limits)
+    p = np.clip(probs[data.valid], 1e-7, 1 - 1e-7)
+    m = data.masks[data.valid].astype(bool)
+    metrics["bce"] = float(-np.mean(np.where(m, np.log(p), np.log1p(-p))))
+    metrics["loss"] = metrics["bce"] + metrics["mse"]
+    return metrics
+
+
+def _shuffled(data: RolloutData, rng: np.random.Generator) -> RolloutData:
+    perm = rng.permutation(len(data))
+    return dataclasses.replace(data, masks=data.masks[perm], cost_limits=data.cost_limits[perm])
+
+
+def pretrain(
+    settings: PretrainSettings,
+    source: TextSource | None = None,
+    data_dir: str | None = None,
+    text_source: str = "auto",
+    progress: bool = True,
+    log=print,
+) -> tuple[ConstraintInterpreter, dict]:
+    """Pre-train an interpreter (Stage 1).
+
+    :param settings: budget and optimisation settings
+    :param source: training texts (``None``: the train split of ``data_dir`` / ``$POLCO_DATA_DIR``, else
+        the synthetic generator)
+    :param data_dir: folder of the crowd-sourced files
+    :param text_source: "auto", "crowd" or "synthetic"
+    :param progress: show a tqdm progress bar
+    :param log: where to print progress lines (``None``: silent)
+    :return: ``(model in eval mode, report)``; the report has the settings, the vocabulary size, the
+        validation metrics of the kept epoch, per-epoch history and timings
+    """
+    s = settings
+    kind = check_kind(s.kind)
+    if s.trajectories < 2 or s.epochs < 1 or s.rollout_length < 1:
+        raise ValueError("pretrain: need trajectories >= 2, epochs >= 1 and rollout_length >= 1")
+    log = log or (lambda *_: None)
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(s.threads or min(4, os.cpu_count() or 1))
+    try:
+        return _pretrain(s, kind, source, data_dir, text_source, progress, log)
+    finally:
+        torch.set_num_threads(old_threads)
+
+
+def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress, log):
+    from tqdm.auto import tqdm
+
+    t0 = time.perf_counter()
+    source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
+    fit_source, val_source = split_texts(source, s.val_fraction, s.seed)
+    n_val = int(round(s.trajectories * s.val_trajectories)) if val_source is not None else 0
+    n_fit = s.trajectories - n_val
+    vocabulary = Vocabulary.build(text for key in fit_source.keys for text in fit_source.texts(key))
+
+    bar = tqdm(total=s.trajectories, desc=f"rollouts ({kind})", disable=not progress, leave=False)
+    data = collect_rollouts(kind, fit_source, n_fit, s.rollout_length, seed=s.seed, progress=bar.update)
+    val = collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=s.seed + 7_777_777,
+                           progress=bar.update) if n_val else None
+    bar.close()
+    if s.shuffle_labels:
+        data = _shuffled(data, np.random.default_rng([s.seed, 4]))
+    t_data = time.perf_counter() - t0
+    log(f"pretrain {kind}: {n_fit} + {n_val} validation trajectories x {s.rollout_length} steps "
+        f"({len(fit_source)} + {len(val_source) if val_source else 0} texts, vocabulary {len(vocabulary)}) "
+        f"in {t_data:.1f}s")
+
+    torch.manual_seed(s.seed)
+    config = s.config or default_config(kind)
+    if config.kind != kind:
+        raise ValueError(f"pretrain: config is for {config.kind}, settings for {kind}")
+    model = ConstraintInterpreter(config, vocabulary)
+    optimizer = torch.optim.Adam(model.parameters(), lr=s.lr)
+    rng = np.random.default_rng([s.seed, 3])
+    n_batches = math.ceil(n_fit / s.batch_trajectories)
+    chunks = math.ceil(s.rollout_length / s.chunk_length) if model.sequential else 1
+    total_updates = s.epochs * n_batches * chunks
+    scheduler = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda u: 0.5 * (1 + math.cos(math.pi * min(u, total_updates) / total_updates)))
+    cost_limits = torch.from_numpy(data.cost_limits)
+
+    history, best, best_state = [], None, None
+    bar = tqdm(total=s.epochs * n_batches, desc=f"pretrain {kind}", disable=not progress)
+    for epoch in range(s.epochs):
+        model.train()
+        bce_sum = mse_sum = 0.0
+        for rows in _batches(n_fit, s.batch_trajectories, rng):
+            def threshold_loss(ids, rows=rows):
+                return F.mse_loss(model.threshold(ids), cost_limits[rows])
+
+            if model.sequential:
+                bce, mse, _ = _sequential_step(model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0)
+                for _ in range(chunks):
+                    scheduler.step()
+            else:
+                bce_t, ids = _nonsequential_loss(model, data, rows, rng, s.steps_per_trajectory)
+                mse_t = threshold_loss(ids)
+                optimizer.zero_grad(set_to_none=True)
+                (bce_t + mse_t).backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+                optimizer.step()
+                scheduler.step()
+                bce, mse = bce_t.item(), mse_t.item()
+            bce_sum, mse_sum = bce_sum + bce, mse_sum + mse
+            bar.update(1)
+            bar.set_postfix(bce=f"{bce:.4f}", mse=f"{mse:.3f}")
+        row = {"epoch": epoch + 1, "train_bce": bce_sum / n_batches, "train_mse": mse_sum / n_batches,
+               "time_s": round(time.perf_counter() - t0, 1)}
+        if val is not None:
+            metrics = validation_metrics(model, val)
+            row.update({f"val_{k}": metrics[k] for k in ("acc", "auc", "mse", "bce", "loss")})
+            if best is None or metrics["loss"] < best["val_loss"]:
+                best, best_state = row, {k: v.detach().clone() for k, v in model.state_dict().items()}
+        history.append(row)
+        log("  " + ", ".join(f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()))
+    bar.close()
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    model.eval()
+    report = {
+        "kind": kind,
+        "settings": s.to_dict(),
+        "text_source": type(source).__name__,
+        "n_fit_texts": len(fit_source),
+        "n_val_texts": len(val_source) if val_source else 0,
+        "vocabulary_size": len(vocabulary),
+        "n_parameters": sum(p.numel() for p in model.parameters()),
+        "best_epoch": best["epoch"] if best else s.epochs,
+        "validation": {k[4:]: v for k, v in (best or {}).items() if k.startswith("val_")},
+        "history": history,
+        "data_time_s": round(t_data, 1),
+        "total_time_s": round(time.perf_counter() - t0, 1),
+        "threads": torch.get_num_threads(),
+    }
+    return model, report

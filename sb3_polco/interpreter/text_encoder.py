@@ -1,0 +1,35 @@
+"""Text encoder of the constraint interpreter: token embedding + LSTM (paper appendix A.2)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class TextEncoder(nn.Module):
+    """Embed dense token ids and run an LSTM; the text vector is the LSTM output at the last real token.
+
+    Ids are the :class:`~sb3_polco.text.Vocabulary` ids (``PAD`` = 0, ``UNK`` = 1), padded at the end.
+    Only the longest text of the batch sets the number of LSTM steps, so the env's 64 slots cost nothing
+    when texts are short. A text of only padding (no token at all) is read as a single padding token.
+
+    :param vocab_size: number of dense ids (vocabulary size including PAD and UNK)
+    :param embed_dim: token embedding size
+    :param hidden_dim: LSTM size (= size of the text vector)
+    """
+
+    def __init__(self, vocab_size: int, embed_dim: int, hidden_dim: int) -> None:
+        super().__init__()
+        self.embedding = nn.Embedding(vocab_size, embed_dim, padding_idx=0)
+        self.lstm = nn.LSTM(embed_dim, hidden_dim, batch_first=True)
+        self.output_dim = hidden_dim
+
+    def forward(self, ids: torch.Tensor) -> torch.Tensor:
+        """:param ids: (B, L) int64 dense ids
+        :return: (B, hidden_dim) text vectors
+        """
+        lengths = (ids != 0).sum(dim=1)
+        steps = max(int(lengths.max()) if len(ids) else 1, 1)
+        out, _ = self.lstm(self.embedding(ids[:, :steps]))
+        last = (lengths - 1).clamp(min=0)
+        return out[torch.arange(len(ids), device=ids.device), last]

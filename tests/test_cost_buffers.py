@@ -1,0 +1,146 @@
+"""Cost GAE and cost returns against hand-computed values, the buffers, and the time-limit bootstrap of costs."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_polco.algos import PCPO
+from sb3_polco.algos.common.buffers import CostRolloutBuffer, DictCostRolloutBuffer, compute_gae
+from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
+
+# One env, four steps: episode A is steps 0-1 (ends after step 1), episode B starts at step 2 and is still running.
+COSTS = np.array([[1.0], [0.0], [2.0], [1.0]], dtype=np.float32)
+VALUES = np.array([[0.5], [0.4], [0.3], [0.2]], dtype=np.float32)
+STARTS = np.array([[1.0], [0.0], [1.0], [0.0]], dtype=np.float32)
+LAST_VALUES = np.array([0.1], dtype=np.float32)
+DONES = np.array([False])
+
+
+def test_cost_gae_hand_computed_paper_defaults():
+    # γ_C = 1, λ_C = 0.9:
+    #   t=3: δ = 1 + 0.1 − 0.2 = 0.9,                 A = 0.9
+    #   t=2: δ = 2 + 0.2 − 0.3 = 1.9,                 A = 1.9 + 0.9·0.9 = 2.71
+    #   t=1: δ = 0 − 0.4 = −0.4 (episode ends),       A = −0.4
+    #   t=0: δ = 1 + 0.4 − 0.5 = 0.9,                 A = 0.9 + 0.9·(−0.4) = 0.54
+    advantages, returns = compute_gae(COSTS, VALUES, STARTS, LAST_VALUES, DONES, gamma=1.0, gae_lambda=0.9)
+    np.testing.assert_allclose(advantages[:, 0], [0.54, -0.4, 2.71, 0.9], rtol=1e-6)
+    np.testing.assert_allclose(returns[:, 0], [1.04, 0.0, 3.01, 1.1], rtol=1e-6)
+
+
+def test_cost_returns_hand_computed_discounted_monte_carlo():
+    # γ = 0.5, λ = 1: the returns are discounted sums, bootstrapped with V(s_T) = 0.1 for the running episode.
+    _, returns = compute_gae(COSTS, VALUES, STARTS, LAST_VALUES, DONES, gamma=0.5, gae_lambda=1.0)
+    np.testing.assert_allclose(returns[:, 0], [1.0 + 0.5 * 0.0, 0.0, 2.0 + 0.5 * 1.0 + 0.25 * 0.1, 1.0 + 0.5 * 0.1])
+
+
+def test_truncated_episode_hand_computed():
+    # Episode A is cut by a time limit after step 1 in a state with V_C = 0.6: the algorithm adds γ_C · 0.6 to the
+    # cost of step 1 before storing it. γ_C = 1, λ_C = 0.9:
+    #   t=1: δ = (0 + 0.6) − 0.4 = 0.2,  A = 0.2;   t=0: A = 0.9 + 0.9·0.2 = 1.08
+    costs = COSTS.copy()
+    costs[1] += 1.0 * 0.6
+    advantages, returns = compute_gae(costs, VALUES, STARTS, LAST_VALUES, DONES, gamma=1.0, gae_lambda=0.9)
+    np.testing.assert_allclose(advantages[:2, 0], [1.08, 0.2], rtol=1e-6)
+    np.testing.assert_allclose(returns[:2, 0], [1.58, 0.6], rtol=1e-6)
+
+
+def test_compute_gae_matches_sb3_for_rewards():
+    rng = np.random.default_rng(0)
+    n_steps, n_envs = 16, 3
+    obs_space, action_space = spaces.Box(-1, 1, (2,)), spaces.Discrete(2)
+    buffer = RolloutBuffer(n_steps, obs_space, action_space, gamma=0.9, gae_lambda=0.8, n_envs=n_envs)
+    for _ in range(n_steps):
+        buffer.add(
+            rng.normal(size=(n_envs, 2)).astype(np.float32),
+            np.zeros((n_envs, 1)),
+            rng.normal(size=n_envs).astype(np.float32),
+            (rng.random(n_envs) < 0.3).astype(np.float32),
+            th.tensor(rng.normal(size=n_envs), dtype=th.float32),
+            th.zeros(n_envs),
+        )
+    last_values, dones = th.tensor(rng.normal(size=n_envs), dtype=th.float32), rng.random(n_envs) < 0.5
+    buffer.compute_returns_and_advantage(last_values, dones)
+    advantages, returns = compute_gae(
+        buffer.rewards, buffer.values, buffer.episode_starts, last_values.numpy(), dones, 0.9, 0.8
+    )
+    np.testing.assert_allclose(advantages, buffer.advantages, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(returns, buffer.returns, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("dict_obs", [False, True])
+def test_cost_buffer_stores_costs_and_serves_them(dict_obs):
+    n_steps, n_envs = 4, 1
+    if dict_obs:
+        obs_space = spaces.Dict({"x": spaces.Box(-1, 1, (2,)), "y": spaces.Box(-1, 1, (1,))})
+        buffer = DictCostRolloutBuffer(n_steps, obs_space, spaces.Discrete(2), gamma=0.9, n_envs=n_envs)
+        obs = {"x": np.zeros((n_envs, 2), dtype=np.float32), "y": np.zeros((n_envs, 1), dtype=np.float32)}
+    else:
+        buffer = CostRolloutBuffer(n_steps, spaces.Box(-1, 1, (2,)), spaces.Discrete(2), gamma=0.9, n_envs=n_envs)
+        obs = np.zeros((n_envs, 2), dtype=np.float32)
+    assert (buffer.cost_gamma, buffer.cost_gae_lambda) == (1.0, 0.9)  # paper defaults
+    for step in range(n_steps):
+        buffer.add(
+            obs,
+            np.zeros((n_envs, 1)),
+            np.ones(n_envs, dtype=np.float32),
+            STARTS[step],
+            th.zeros(n_envs),
+            th.zeros(n_envs),
+            cost=COSTS[step],
+            cost_value=th.tensor(VALUES[step]),
+        )
+    buffer.compute_returns_and_advantage(th.zeros(n_envs), DONES, last_cost_values=th.tensor(LAST_VALUES))
+    np.testing.assert_allclose(buffer.cost_returns[:, 0], [1.04, 0.0, 3.01, 1.1], rtol=1e-6)
+
+    (samples,) = list(buffer.get(batch_size=None))
+    order = np.argsort(samples.old_cost_values.numpy())[::-1]  # get() shuffles; the values identify the steps
+    np.testing.assert_allclose(samples.old_cost_values.numpy()[order], VALUES[:, 0])
+    np.testing.assert_allclose(samples.cost_returns.numpy()[order], [1.04, 0.0, 3.01, 1.1], rtol=1e-6)
+    np.testing.assert_allclose(samples.cost_advantages.numpy()[order], [0.54, -0.4, 2.71, 0.9], rtol=1e-6)
+    # The reward fields are SB3's, in the same order.
+    assert samples.returns.shape == samples.cost_returns.shape == (n_steps * n_envs,)
+
+    with pytest.raises(ValueError, match="last_cost_values"):
+        buffer.compute_returns_and_advantage(th.zeros(n_envs), DONES)
+
+
+@pytest.mark.parametrize("truncate", [True, False])
+def test_collect_rollouts_bootstraps_costs_on_truncation(truncate):
+    """Truncated episodes get cost += γ_C V_C(terminal obs) (and reward += γ V); terminated ones do not."""
+    horizon, limit = 2, 1.0
+    env = make_vec_env(RiskyBanditEnv, n_envs=1, seed=0, env_kwargs=dict(horizon=horizon, cost_limit=limit, truncate=truncate))
+    model = PCPO("MlpPolicy", env, n_steps=4, batch_size=4, gamma=0.9, cost_gamma=0.5, cost_limit=limit, seed=0)
+    _, callback = model._setup_learn(4, None)
+    callback.on_training_start(locals(), globals())
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4)
+    buffer = model.rollout_buffer
+
+    raw_costs = buffer.actions[:, 0, 0]  # risky arm (1) costs 1, safe arm (0) costs 0
+    raw_rewards = 0.5 + 0.5 * raw_costs
+    terminal_obs = th.tensor([[1.0, limit / horizon]])
+    with th.no_grad():
+        terminal_value, terminal_cost_value = (v.item() for v in model.policy.predict_values_and_costs(terminal_obs))
+    ends = np.array([False, True, False, True])  # steps 1 and 3 end an episode
+    expected_costs = raw_costs + (ends * 0.5 * terminal_cost_value if truncate else 0.0)
+    expected_rewards = raw_rewards + (ends * 0.9 * terminal_value if truncate else 0.0)
+    np.testing.assert_allclose(buffer.costs[:, 0], expected_costs, rtol=1e-5)
+    np.testing.assert_allclose(buffer.rewards[:, 0], expected_rewards, rtol=1e-5)
+
+    # Cost GAE with the cost discount and λ (not the reward ones).
+    advantages, _ = compute_gae(
+        buffer.costs, buffer.cost_values, buffer.episode_starts, *_last_cost_value(model), 0.5, 0.9
+    )
+    np.testing.assert_allclose(buffer.cost_advantages, advantages, rtol=1e-5, atol=1e-6)
+    # The tracker saw the true (not bootstrapped) episode costs.
+    episodes = model._ep_cost_tracker.episodes
+    assert [ep.cost for ep in episodes] == [raw_costs[:2].sum(), raw_costs[2:].sum()]
+    assert all(ep.limit == limit and ep.length == horizon for ep in episodes)
+
+
+def _last_cost_value(model):
+    with th.no_grad():
+        last = model.policy.predict_cost_values(th.as_tensor(model._last_obs)).numpy().flatten()
+    return last, model._last_episode_starts

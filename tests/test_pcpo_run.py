@@ -1,0 +1,169 @@
+"""Short learn() runs of PCPO and FPO (sb3-contrib test_run.py style) and the integration points."""
+
+import numpy as np
+import pytest
+import torch as th
+from sb3_contrib import TRPO
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+from torch import nn
+
+from sb3_polco.algos import FPO, PCPO, CostActorCriticPolicy, CostInfoWrapper
+from sb3_polco.algos.common.testing_envs import RiskyBanditEnv, SixTupleCostEnv
+
+N_STEPS = 64
+SMALL = dict(n_steps=N_STEPS, batch_size=64, n_critic_updates=2, seed=0, policy_kwargs=dict(net_arch=[16]))
+
+
+def bandit_env(n_envs=2, vec_env_cls=DummyVecEnv, **env_kwargs):
+    return make_vec_env(RiskyBanditEnv, n_envs=n_envs, seed=0, env_kwargs=env_kwargs, vec_env_cls=vec_env_cls)
+
+
+def test_testing_envs_follow_the_gymnasium_api():
+    check_env(RiskyBanditEnv())
+    check_env(RiskyBanditEnv(dict_obs=True, continuous_actions=True, truncate=True, cost_limits=(1.0, 4.0)))
+    check_env(CostInfoWrapper(SixTupleCostEnv()))
+
+
+@pytest.mark.parametrize("projection", ["kl", "l2"])
+def test_pcpo_learn_dummy_vec_env(projection):
+    model = PCPO("MlpPolicy", bandit_env(), cost_limit=3.0, projection=projection, **SMALL)
+    model.learn(3 * 2 * N_STEPS)
+    assert model._n_updates == 3
+    assert len(model._ep_cost_tracker.episodes) > 0
+
+
+def test_pcpo_learn_subproc_vec_env():
+    env = bandit_env(vec_env_cls=SubprocVecEnv)
+    try:
+        PCPO("MlpPolicy", env, cost_limit=3.0, **SMALL).learn(2 * 2 * N_STEPS)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("algo", [PCPO, FPO])
+def test_dict_observations_and_continuous_actions(algo):
+    env = bandit_env(dict_obs=True, continuous_actions=True, cost_limits=(1.0, 5.0))
+    # (sb3-contrib's TRPO.train, which FPO uses, cannot sub-sample Dict observations; PCPO's train can.)
+    sub_sampling_factor = 2 if algo is PCPO else 1
+    model = algo("MultiInputPolicy", env, cost_limit=None, sub_sampling_factor=sub_sampling_factor, **SMALL)
+    model.learn(2 * 2 * N_STEPS)
+    # Per-episode limits come from info["cost_limit"].
+    assert {ep.limit for ep in model._ep_cost_tracker.episodes} <= {1.0, 5.0}
+
+
+def test_fpo_penalises_rewards():
+    model = FPO("MlpPolicy", bandit_env(n_envs=1), penalty=2.0, cost_limit=3.0, **SMALL)
+    model.learn(N_STEPS)
+    buffer = model.rollout_buffer
+    risky = buffer.actions.flatten() == 1  # buffer arrays are flattened by train()
+    # reward 1 − 2 · cost 1 = −1 for the risky arm, 0.5 for the safe arm (terminated episodes: no bootstrap).
+    np.testing.assert_allclose(buffer.rewards.flatten(), np.where(risky, -1.0, 0.5))
+    with pytest.raises(ValueError, match="penalty"):
+        FPO("MlpPolicy", bandit_env(n_envs=1), penalty=-1.0)
+
+
+def test_cost_info_wrapper_for_six_tuple_envs():
+    env = CostInfoWrapper(SixTupleCostEnv(horizon=3))
+    env.reset(seed=0)
+    result = env.step(1)
+    assert len(result) == 5 and result[4]["cost"] == 1.0
+    vec_env = make_vec_env(lambda: CostInfoWrapper(SixTupleCostEnv()), n_envs=2, seed=0)
+    PCPO("MlpPolicy", vec_env, cost_limit=3.0, **SMALL).learn(2 * N_STEPS)
+
+
+class NoCostInfo(RiskyBanditEnv):
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, reward, terminated, truncated, {}
+
+
+def test_missing_info_keys_give_clear_errors():
+    env = make_vec_env(NoCostInfo, n_envs=1)
+    with pytest.raises(KeyError, match="'cost'.*CostInfoWrapper"):
+        PCPO("MlpPolicy", env, cost_limit=3.0, **SMALL).learn(N_STEPS)
+    with pytest.raises(KeyError, match="'my_limit'.*cost_limit=<float>"):
+        PCPO("MlpPolicy", bandit_env(), cost_limit=None, cost_limit_info_key="my_limit", **SMALL).learn(N_STEPS)
+    with pytest.raises(ValueError, match="projection"):
+        PCPO("MlpPolicy", bandit_env(), projection="l1")
+
+
+def test_policy_without_cost_head_is_rejected():
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    with pytest.raises(TypeError, match="cost value head"):
+        PCPO(ActorCriticPolicy, bandit_env(), **SMALL)
+
+
+class FrozenFeatures(BaseFeaturesExtractor):
+    """A 'pre-trained' frozen layer (like the constraint interpreter) followed by a trainable one."""
+
+    def __init__(self, observation_space, features_dim=8):
+        super().__init__(observation_space, features_dim)
+        self.pretrained = nn.Linear(observation_space.shape[0], 8)
+        self.pretrained.requires_grad_(False)
+        self.head = nn.Sequential(nn.Linear(8, features_dim), nn.Tanh())
+
+    def forward(self, obs):
+        return self.head(th.tanh(self.pretrained(obs)))
+
+
+@pytest.mark.parametrize("algo", [PCPO, FPO])
+def test_frozen_parameters_do_not_break_fisher_vector_products(algo):
+    kwargs = {**SMALL, "policy_kwargs": dict(net_arch=[16], features_extractor_class=FrozenFeatures)}
+    model = algo("MlpPolicy", bandit_env(), cost_limit=3.0, **kwargs)
+    frozen_before = model.policy.features_extractor.pretrained.weight.clone()
+    trainable_before = model.policy.features_extractor.head[0].weight.clone()
+    model.learn(3 * 2 * N_STEPS)
+    th.testing.assert_close(model.policy.features_extractor.pretrained.weight, frozen_before)
+    assert not th.equal(model.policy.features_extractor.head[0].weight, trainable_before)
+
+
+def test_sb3_contrib_trpo_fails_with_frozen_parameters():
+    """Why the override exists: TRPO's actor-gradient code differentiates w.r.t. frozen parameters."""
+    kwargs = {**SMALL, "policy_kwargs": dict(net_arch=[16], features_extractor_class=FrozenFeatures)}
+    with pytest.raises(RuntimeError):
+        TRPO("MlpPolicy", bandit_env(), **kwargs).learn(2 * N_STEPS)
+
+
+class EstimatingPolicy(CostActorCriticPolicy):
+    """A policy that estimates costs (as POLCO's interpreter will): here, half of every risky pull, limit 1."""
+
+    def estimated_cost(self, obs, actions, new_obs, dones, infos):
+        return 0.5 * np.asarray(actions, dtype=np.float32).reshape(-1)
+
+    def estimated_cost_limit(self, obs, infos):
+        return np.ones(obs.shape[0], dtype=np.float32)
+
+
+def test_estimated_cost_hook(tmp_path):
+    model = PCPO(EstimatingPolicy, bandit_env(), cost_limit=3.0, tensorboard_log=str(tmp_path), **SMALL)
+    model.learn(2 * 2 * N_STEPS)
+    # The buffer (cost critic, cost GAE) holds the estimated costs (terminated episodes: no bootstrap) ...
+    np.testing.assert_allclose(model.rollout_buffer.costs.flatten(), 0.5 * model.rollout_buffer.actions.flatten())
+    # ... b uses estimated costs and estimated limits ...
+    train_episodes = model._train_cost_tracker.episodes
+    assert all(ep.limit == 1.0 for ep in train_episodes)
+    b, _ = model._train_cost_tracker.constraint_value()
+    assert b == pytest.approx(np.mean([ep.cost - 1.0 for ep in model._train_cost_tracker.rollout_episodes]))
+    # ... while rollout/ep_cost_* logs the true env costs and limits.
+    true_episodes = model._ep_cost_tracker.episodes
+    assert all(ep.limit == 3.0 for ep in true_episodes)
+    np.testing.assert_allclose([2 * ep.cost for ep in train_episodes], [ep.cost for ep in true_episodes])
+    assert model._costs_are_estimated
+
+
+def test_pcpo_moves_cost_towards_the_limit_from_an_infeasible_start():
+    """From a policy that mostly pulls the risky arm (cost ≈ 9 > limit 3), a few PCPO updates reduce the cost."""
+    env = bandit_env(n_envs=4)
+    model = PCPO("MlpPolicy", env, cost_limit=3.0, n_steps=100, batch_size=100, seed=0, policy_kwargs=dict(net_arch=[16]))
+    with th.no_grad():  # bias the action logits towards the risky arm
+        model.policy.action_net.bias.copy_(th.tensor([-1.2, 1.2]))
+    model.learn(400)
+    cost_before = np.mean([ep.cost for ep in model._train_cost_tracker.rollout_episodes])
+    model.learn(8 * 400, reset_num_timesteps=False)
+    cost_after = np.mean([ep.cost for ep in model._train_cost_tracker.rollout_episodes])
+    assert cost_before > 7.5
+    assert cost_after < cost_before - 2.0
