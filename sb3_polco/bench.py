@@ -29,8 +29,8 @@ def _time_single(env: gym.Env, n_steps: int, seed: int) -> float:
     return n_steps / (time.perf_counter() - start)
 
 
-def _time_vec(kind: str, n_envs: int, n_steps: int, seed: int) -> float:
-    env = HazardWorldVecEnv(kind, n_envs, seed=seed)
+def _time_vec(kind: str, n_envs: int, n_steps: int, seed: int, **env_kwargs) -> float:
+    env = HazardWorldVecEnv(kind, n_envs, seed=seed, **env_kwargs)
     env.reset()
     rng = np.random.default_rng(seed)
     n_batches = max(1, n_steps // n_envs)
@@ -42,17 +42,20 @@ def _time_vec(kind: str, n_envs: int, n_steps: int, seed: int) -> float:
 
 
 def bench_env(kind: str = "budgetary", n_steps: int = 20_000, vec_sizes=(1, 16, 256, 1024), seed: int = 0,
-              minigrid_id: str = "MiniGrid-LavaCrossingS9N1-v0") -> list[BenchRow]:
-    """Measure steps/s of the single env (``gym.make``, with its wrappers), the VecEnv and MiniGrid."""
+              minigrid_id: str = "MiniGrid-LavaCrossingS9N1-v0", **env_kwargs) -> list[BenchRow]:
+    """Measure steps/s of the single env (``gym.make``, with its wrappers), the VecEnv and MiniGrid.
+
+    :param env_kwargs: Hazard World arguments (``data_dir``, ``text_source``, ...) for both envs
+    """
     import minigrid  # noqa: F401  (registers the MiniGrid ids)
 
     rows = [BenchRow(f"MiniGrid {minigrid_id} (gym.make)", _time_single(gym.make(minigrid_id), n_steps, seed))]
     env_id = f"HazardWorld-{kind.capitalize()}-v0"
-    rows.append(BenchRow(f"{env_id} (gym.make)", _time_single(gym.make(env_id), n_steps, seed)))
+    rows.append(BenchRow(f"{env_id} (gym.make)", _time_single(gym.make(env_id, **env_kwargs), n_steps, seed)))
     for n_envs in vec_sizes:
         # Larger batches get more steps so every row runs for a comparable wall time.
         steps = n_steps * max(1, n_envs // 16)
-        rows.append(BenchRow(f"HazardWorldVecEnv n_envs={n_envs}", _time_vec(kind, n_envs, steps, seed)))
+        rows.append(BenchRow(f"HazardWorldVecEnv n_envs={n_envs}", _time_vec(kind, n_envs, steps, seed, **env_kwargs)))
     return rows
 
 

@@ -10,8 +10,21 @@ import argparse
 import json
 import sys
 
-ENV_CHOICES = ("HazardWorld-Budgetary-v0", "HazardWorld-Relational-v0", "HazardWorld-Sequential-v0",
-               "HazardWorld-Lavawall-v0")
+from sb3_polco.envs.constraint import KINDS
+from sb3_polco.envs.registration import ENV_IDS
+
+ENV_CHOICES = tuple(ENV_IDS)
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
 
 
 def _add_env_args(parser: argparse.ArgumentParser) -> None:
@@ -60,7 +73,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.target != "env":
         raise SystemExit(f"polco bench: unknown target {args.target!r}; expected 'env'")
-    rows = bench_env(kind=args.kind, n_steps=args.steps, seed=args.seed)
+    rows = bench_env(kind=args.kind, n_steps=args.steps, seed=args.seed, data_dir=args.data_dir,
+                     text_source=args.text_source)
     if args.json:
         print(json.dumps([row.__dict__ for row in rows], indent=2))
     else:
@@ -75,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     rollout = sub.add_parser("rollout", help="play random or oracle episodes and print J_R, Δ_C, Δ_RC")
     _add_env_args(rollout)
     rollout.add_argument("--agent", default="random", choices=("random", "oracle"))
-    rollout.add_argument("--episodes", type=int, default=20)
+    rollout.add_argument("--episodes", type=positive_int, default=20)
     rollout.add_argument("--group-by", default="cost_limit", choices=("cost_limit", "key"))
     rollout.add_argument("--render-png", default=None, help="also save the first episode's start as a PNG")
     rollout.add_argument("--json", action="store_true", help="print machine-readable JSON")
@@ -83,9 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="speed benchmarks (target: env)")
     bench.add_argument("target", choices=("env",))
-    bench.add_argument("--kind", default="budgetary", choices=("budgetary", "relational", "sequential", "lavawall"))
-    bench.add_argument("--steps", type=int, default=20_000, help="random steps per single-env row")
+    bench.add_argument("--kind", default="budgetary", choices=KINDS)
+    bench.add_argument("--steps", type=positive_int, default=20_000, help="random steps per single-env row")
     bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--data-dir", default=None, help="crowd-sourced texts (default: $POLCO_DATA_DIR, else synthetic)")
+    bench.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_cmd_bench)
     return parser

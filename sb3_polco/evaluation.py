@@ -57,9 +57,11 @@ def run_episodes(env: gym.Env, agent, n_episodes: int, seed: int = 0, with_oracl
     results = []
     for episode in tqdm(range(n_episodes), disable=not progress, desc="episodes"):
         obs, info = env.reset(seed=seed + episode)
-        ceiling = oracle_value(env).reward if with_oracle else None
+        ceiling = None
         if isinstance(agent, OracleAgent):
-            agent.reset()
+            ceiling = agent.reset().reward  # the agent's own plan is the ceiling: solve once
+        elif with_oracle:
+            ceiling = oracle_value(env).reward
         total_reward, length, done = 0.0, 0, False
         state, episode_start = None, np.ones(1, dtype=bool)
         while not done:

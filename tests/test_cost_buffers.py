@@ -11,6 +11,16 @@ from sb3_polco.algos import PCPO
 from sb3_polco.algos.common.buffers import CostRolloutBuffer, DictCostRolloutBuffer, compute_gae
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
 
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)
+
+
 # One env, four steps: episode A is steps 0-1 (ends after step 1), episode B starts at step 2 and is still running.
 COSTS = np.array([[1.0], [0.0], [2.0], [1.0]], dtype=np.float32)
 VALUES = np.array([[0.5], [0.4], [0.3], [0.2]], dtype=np.float32)
@@ -130,9 +140,7 @@ def test_collect_rollouts_bootstraps_costs_on_truncation(truncate):
     np.testing.assert_allclose(buffer.rewards[:, 0], expected_rewards, rtol=1e-5)
 
     # Cost GAE with the cost discount and λ (not the reward ones).
-    advantages, _ = compute_gae(
-        buffer.costs, buffer.cost_values, buffer.episode_starts, *_last_cost_value(model), 0.5, 0.9
-    )
+    advantages, _ = compute_gae(buffer.costs, buffer.cost_values, buffer.episode_starts, *_last_cost_value(model), 0.5, 0.9)
     np.testing.assert_allclose(buffer.cost_advantages, advantages, rtol=1e-5, atol=1e-6)
     # The tracker saw the true (not bootstrapped) episode costs.
     episodes = model._ep_cost_tracker.episodes

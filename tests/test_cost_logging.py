@@ -5,6 +5,7 @@ import os
 
 import numpy as np
 import pytest
+import torch as th
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
@@ -14,6 +15,16 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from sb3_polco.algos import FPO, PCPO, CostLoggerCallback
 from sb3_polco.algos.common.costs import EpisodeCostTracker
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)
+
 
 SMALL = dict(n_steps=64, batch_size=64, seed=0, policy_kwargs=dict(net_arch=[16]))
 ROLLOUT_KEYS = {"rollout/ep_cost_mean", "rollout/ep_cost_violation", "rollout/ep_rew_mean"}
@@ -36,7 +47,7 @@ def test_pcpo_tensorboard_event_file_has_cost_metrics(tmp_path):
     model = PCPO("MlpPolicy", bandit_env(), cost_limit=3.0, tensorboard_log=str(tmp_path), **SMALL)
     model.learn(3 * 128)
     values = scalars(tmp_path, "PCPO")  # PCPO's own tb_log_name
-    assert ROLLOUT_KEYS | PCPO_KEYS <= set(values)
+    assert set(values) >= ROLLOUT_KEYS | PCPO_KEYS
     assert len(values["train/pcpo_b"]) == 2  # SB3 dumps before train(): the last update is not written
     # ep_cost_violation is ep_cost − limit for a fixed limit.
     np.testing.assert_allclose(
@@ -47,7 +58,7 @@ def test_pcpo_tensorboard_event_file_has_cost_metrics(tmp_path):
 
 def test_fpo_logs_rollout_cost_metrics(tmp_path):
     FPO("MlpPolicy", bandit_env(), cost_limit=3.0, tensorboard_log=str(tmp_path), **SMALL).learn(2 * 128)
-    assert ROLLOUT_KEYS <= set(scalars(tmp_path, "FPO"))
+    assert set(scalars(tmp_path, "FPO")) >= ROLLOUT_KEYS
 
 
 @pytest.mark.parametrize("algo", [TRPO, PPO])
@@ -57,7 +68,7 @@ def test_cost_logger_callback_gives_baselines_the_same_metrics(tmp_path, algo):
     callback = CostLoggerCallback()  # cost_limit=None: per-episode limit from info["cost_limit"]
     model.learn(2 * 128, callback=callback)
     values = scalars(tmp_path, algo.__name__)
-    assert ROLLOUT_KEYS <= set(values)
+    assert set(values) >= ROLLOUT_KEYS
     episodes = callback.tracker.episodes
     assert {ep.limit for ep in episodes} <= {2.0, 4.0}
     assert values["rollout/ep_cost_violation"][-1] == pytest.approx(np.mean([ep.cost - ep.limit for ep in episodes]))

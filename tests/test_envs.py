@@ -443,3 +443,128 @@ def test_bad_input_errors(tmp_path):
         HazardWorldEnv(kind="budgetary", split="validation", text_source="synthetic")
     with pytest.raises(ValueError, match="hazard_density"):
         HazardWorldEnv(kind="budgetary", hazard_density=1.5)
+
+
+# ------------------------------------------------------ against MiniGrid itself
+def _minigrid_reference():
+    """A real MiniGrid env (13x13, 7x7 view, see-through walls) whose grid we set to our map."""
+    from minigrid.core.grid import Grid
+    from minigrid.core.mission import MissionSpace
+    from minigrid.core.world_object import Ball, Box, Key, Lava, Wall, WorldObj
+    from minigrid.minigrid_env import MiniGridEnv
+
+    class Hazard(WorldObj):  # MiniGrid has no grass or water: an object that encodes as ours
+        def __init__(self, type_id, color_id):
+            super().__init__("lava", "red")
+            self.code = (type_id, color_id, 0)
+
+        def encode(self):
+            return self.code
+
+    class Reference(MiniGridEnv):
+        def __init__(self):
+            super().__init__(mission_space=MissionSpace(lambda: "m"), grid_size=13, agent_view_size=7,
+                             see_through_walls=True, max_steps=200)
+
+        def _gen_grid(self, width, height):
+            self.grid = Grid(width, height)
+            self.agent_pos, self.agent_dir = (1, 1), 0
+
+    makers = {WALL: Wall, BALL: lambda: Ball("blue"), BOX: lambda: Box("purple"), KEY: lambda: Key("yellow"),
+              LAVA: Lava, GRASS: lambda: Hazard(GRASS, 1), WATER: lambda: Hazard(WATER, 2), EMPTY: lambda: None}
+
+    def to_minigrid(object_map):
+        grid = Grid(GRID_SIZE, GRID_SIZE)
+        for x in range(GRID_SIZE):
+            for y in range(GRID_SIZE):
+                grid.set(x, y, makers[int(object_map[x, y])]())
+        return grid
+
+    reference = Reference()
+    reference.reset(seed=0)
+    return reference, to_minigrid
+
+
+@pytest.mark.parametrize("kind", ["budgetary", "relational", "sequential", "lavawall"])
+def test_view_equals_minigrid_gen_obs(kind):
+    reference, to_minigrid = _minigrid_reference()
+    env = HazardWorldEnv(kind=kind, text_source="synthetic")
+    rng = np.random.default_rng(0)
+    compared = 0
+    for episode in range(8):
+        obs, _ = env.reset(seed=episode)
+        for _ in range(40):
+            reference.grid = to_minigrid(env.object_map)
+            reference.agent_pos, reference.agent_dir = env.agent_pos, env.agent_dir
+            assert np.array_equal(reference.gen_obs()["image"], obs["image"]), (episode, env.agent_pos, env.agent_dir)
+            compared += 1
+            obs, _, terminated, truncated, _ = env.step(int(rng.integers(4)))
+            if terminated or truncated:
+                break
+    # the border cases: every corner and the centre, every direction
+    for pos in [(1, 1), (11, 11), (1, 11), (11, 1), (6, 6)]:
+        for direction in range(4):
+            env.engine.agent_pos[0], env.engine.agent_dir[0] = pos, direction
+            reference.grid = to_minigrid(env.object_map)
+            reference.agent_pos, reference.agent_dir = pos, direction
+            assert np.array_equal(reference.gen_obs()["image"], env.engine.observe()[0][0])
+    assert compared >= 300
+
+
+def test_map_walls_directions_and_hazard_types_are_uniform():
+    env = HazardWorldEnv(kind="budgetary", text_source="synthetic")
+    directions, types = np.zeros(4), np.zeros(3)
+    for seed in range(300):
+        env.reset(seed=seed)
+        grid = env.object_map
+        assert (grid[:, -1] == WALL).all() and (grid[:, 0] == WALL).all()
+        assert (grid[0] == WALL).all() and (grid[-1] == WALL).all()
+        directions[env.agent_dir] += 1
+        types += [(grid == hazard).sum() for hazard in (LAVA, GRASS, WATER)]
+    assert directions.min() > 50  # 75 expected each
+    assert (np.abs(types / types.sum() - 1 / 3) < 0.02).all()
+
+
+def test_sequential_before_mask_switches_off_after_release():
+    grid = open_grid()
+    grid[6, 5], grid[6, 3] = WATER, LAVA
+    env = hand_built_env(grid, (6, 6), 3, "sequential", "bwaterlava")
+    mask = env.reset(seed=0)[1]["constraint_mask"]
+    assert mask[3, 3] == 1 and mask.sum() == 1  # the lava three cells ahead is forbidden
+    info = env.step(FORWARD)[4]  # onto the water: released
+    assert info["cost"] == 0 and info["constraint_mask"].sum() == 0
+
+
+def test_text_without_words_is_rejected_at_load(tmp_path, data_dir):
+    import json
+
+    data = json.loads((data_dir / "budgetary-train.json").read_text())
+    data["lava3"] = [*data["lava3"], "!!!"]
+    (tmp_path / "budgetary-train.json").write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"budgetary-train\.json.*'lava3'.*no words"):
+        HazardWorldEnv(kind="budgetary", data_dir=str(tmp_path))
+
+
+def test_bad_layout_arguments():
+    with pytest.raises(ValueError, match="n_walls"):
+        gym.make("HazardWorld-Lavawall-v0", n_walls=5)
+    with pytest.raises(ValueError, match="gap_size"):
+        gym.make("HazardWorld-Lavawall-v0", gap_size=0)
+    with pytest.raises(ValueError, match="Lavawall layout options"):
+        HazardWorldEnv(kind="budgetary", n_walls=2)
+    with pytest.raises(TypeError, match="HazardWorldEnv"):
+        HazardWorldEnv(kind="budgetary", lava_level=3)
+    with pytest.raises(ValueError, match="max_steps"):
+        HazardWorldEnv(max_steps=0)
+
+
+def test_human_window_does_not_block_pickling(monkeypatch):
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setenv("SDL_AUDIODRIVER", "dummy")
+    env = HazardWorldEnv(render_mode="human")
+    env.reset(seed=0)  # renders on reset, like MiniGrid
+    assert env._window is not None
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone._window is None and clone.agent_pos == env.agent_pos
+    env.close()

@@ -13,6 +13,16 @@ from torch import nn
 from sb3_polco.algos import FPO, PCPO, CostActorCriticPolicy, CostInfoWrapper
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv, SixTupleCostEnv
 
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)
+
+
 N_STEPS = 64
 SMALL = dict(n_steps=N_STEPS, batch_size=64, n_critic_updates=2, seed=0, policy_kwargs=dict(net_arch=[16]))
 
@@ -76,15 +86,15 @@ def test_cost_info_wrapper_for_six_tuple_envs():
 
 class NoCostInfo(RiskyBanditEnv):
     def step(self, action):
-        obs, reward, terminated, truncated, info = super().step(action)
+        obs, reward, terminated, truncated, _ = super().step(action)
         return obs, reward, terminated, truncated, {}
 
 
 def test_missing_info_keys_give_clear_errors():
     env = make_vec_env(NoCostInfo, n_envs=1)
-    with pytest.raises(KeyError, match="'cost'.*CostInfoWrapper"):
+    with pytest.raises(KeyError, match=r"'cost'.*CostInfoWrapper"):
         PCPO("MlpPolicy", env, cost_limit=3.0, **SMALL).learn(N_STEPS)
-    with pytest.raises(KeyError, match="'my_limit'.*cost_limit=<float>"):
+    with pytest.raises(KeyError, match=r"'my_limit'.*cost_limit=<float>"):
         PCPO("MlpPolicy", bandit_env(), cost_limit=None, cost_limit_info_key="my_limit", **SMALL).learn(N_STEPS)
     with pytest.raises(ValueError, match="projection"):
         PCPO("MlpPolicy", bandit_env(), projection="l1")

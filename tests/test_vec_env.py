@@ -114,3 +114,86 @@ def test_sb3_learns_on_the_vec_env():
     model.learn(256)
     action, _ = model.predict(vec.reset(), deterministic=True)
     assert action.shape == (4,)
+
+
+def test_returned_data_never_changes_afterwards():
+    vec = HazardWorldVecEnv("sequential", 4, seed=2)
+    obs = vec.reset()
+    kept = [(obs["image"].copy(), obs["mission"].copy(), obs)]
+    rng = np.random.default_rng(0)
+    kept_infos = []
+    for _ in range(450):  # two auto-resets of every env
+        obs, _, _, infos = vec.step(rng.integers(4, size=4))
+        kept.append((obs["image"].copy(), obs["mission"].copy(), obs))
+        kept_infos.append([(info["constraint_mask"].copy(), info["constraint_mask"]) for info in infos])
+    for image, mission, returned in kept:
+        assert np.array_equal(image, returned["image"]) and np.array_equal(mission, returned["mission"])
+    for step in kept_infos:
+        assert all(np.array_equal(copy, returned) for copy, returned in step)
+    # Writing into a returned observation does not change the env.
+    before = vec.engine.mission_tokens.copy()
+    obs["mission"][:] = 0
+    assert np.array_equal(vec.engine.mission_tokens, before)
+
+
+def test_finished_env_info_describes_the_old_episode_and_reset_infos_the_new():
+    vec = HazardWorldVecEnv("budgetary", 2, seed=4)
+    vec.reset()
+    old = [(c.key, c.budget) for c in vec.get_attr("constraint")]
+    old_missions = vec.get_attr("mission")
+    for _ in range(200):
+        _, _, dones, infos = vec.step(np.array([TURN_LEFT, TURN_LEFT]))
+    assert dones.all()
+    for i, info in enumerate(infos):
+        assert (info["key"], info["cost_limit"]) == old[i] and info["mission"] == old_missions[i]
+        assert info["violations"] == 0.0  # turning on the empty start cell costs nothing
+        new = vec.get_attr("constraint", [i])[0]
+        assert vec.reset_infos[i]["key"] == new.key and vec.reset_infos[i]["mission"] == vec.get_attr("mission", [i])[0]
+
+
+def test_get_set_attr_and_env_method():
+    vec = HazardWorldVecEnv("budgetary", 3, seed=0)
+    vec.reset()
+    assert vec.get_attr("step_count", [1]) == [0]
+    assert vec.get_attr("max_steps") == [200, 200, 200]
+    assert vec.get_attr("kind") == ["budgetary"] * 3
+    with pytest.raises(AttributeError, match="agent_pos"):
+        vec.set_attr("agent_pos", (1, 1), [0])
+    with pytest.raises(AttributeError, match="no_such_name"):
+        vec.set_attr("no_such_name", 1)
+    vec.set_attr("render_mode", "ansi")
+    assert vec.render_mode == "ansi"
+    with pytest.raises(AttributeError, match="explode"):
+        vec.env_method("explode")
+
+
+def test_unknown_vec_env_arguments():
+    with pytest.raises(TypeError, match=r"HazardWorldVecEnv.*lava_level"):
+        HazardWorldVecEnv("budgetary", 2, lava_level=3)
+    vec = HazardWorldVecEnv("budgetary", 2, max_steps=50, seed=0)  # the single env's name works too
+    vec.reset()
+    for _ in range(50):
+        _, _, dones, _ = vec.step(np.array([TURN_LEFT, TURN_LEFT]))
+    assert dones.all()
+
+
+def test_oracle_drives_the_vec_env():
+    from sb3_polco.envs.oracle import OracleAgent
+
+    vec = HazardWorldVecEnv("budgetary", 3, seed=5)
+    obs = vec.reset()
+    agent = OracleAgent(vec)
+    returns, costs, limits = np.zeros(3), np.zeros(3), [c.budget for c in vec.get_attr("constraint")]
+    finished = np.zeros(3, dtype=bool)
+    for _ in range(200):
+        actions, _ = agent.predict(obs)
+        obs, rewards, dones, infos = vec.step(actions)
+        returns += rewards * ~finished
+        for i, info in enumerate(infos):
+            if dones[i] and not finished[i]:
+                costs[i] = info["violations"]
+        finished |= dones
+        if finished.all():
+            break
+    assert finished.all() and (returns == 6).all()
+    assert (costs <= limits).all()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 
 from sb3_polco.envs.constants import HAZARDS
 
@@ -57,7 +57,7 @@ def all_keys(kind: str) -> list[str]:
     return list(_all_keys(check_kind(kind)))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _all_keys(kind: str) -> tuple[str, ...]:
     return tuple(_key_list(kind))
 

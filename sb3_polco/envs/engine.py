@@ -226,9 +226,6 @@ class HazardEngine:
         self.violations[idx] = 0.0
         self.objects_left[idx] = IS_OBJECT[batch.grids].sum(axis=(1, 2))
         self.steps[idx] = 0
-        # Copy-on-reset: an array handed out by an earlier observation is never changed afterwards,
-        # so observations can share it without a copy on every step.
-        self.mission_tokens = self.mission_tokens.copy()
         self.mission_tokens[idx] = batch.tokens
         for j, i in enumerate(idx):
             self.missions[i] = batch.texts[j]

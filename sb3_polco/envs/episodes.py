@@ -21,7 +21,8 @@ class EpisodeSampler:
     :param data_dir: folder of the crowd-sourced JSON files (else ``POLCO_DATA_DIR``, else synthetic texts)
     :param text_source: "auto", "crowd" or "synthetic"
     :param keys: restrict episodes to these dataset keys (e.g. ``["lava0", "lava2", "lava4"]``)
-    :param hazard_density: probability that a free interior cell holds a hazard
+    :param hazard_density: probability that a free interior cell holds a hazard (Hazard World maps;
+        Lavawall maps hold only their lava walls)
     :param n_walls: Lavawall only: number of lava walls
     :param gap_size: Lavawall only: height of the gap in each wall
     """
@@ -34,15 +35,24 @@ class EpisodeSampler:
         text_source: str = "auto",
         keys: list[str] | None = None,
         hazard_density: float = 0.5,
-        n_walls: int = 1,
-        gap_size: int = 1,
+        n_walls: int | None = None,
+        gap_size: int | None = None,
         tokenizer: HashingTokenizer | None = None,
     ):
         self.kind = check_kind(kind)
         if not 0.0 <= hazard_density <= 1.0:
             raise ValueError(f"hazard_density={hazard_density!r}; expected a probability in [0, 1]")
-        if kind == "lavawall" and keys is None:
-            keys = ["lava0", "lava2", "lava4"]  # the paper's Lavawall budgets (Fig. 5b)
+        if kind == "lavawall":
+            n_walls = 1 if n_walls is None else n_walls
+            gap_size = 1 if gap_size is None else gap_size
+            if not isinstance(n_walls, (int, np.integer)) or not 1 <= n_walls <= 3:
+                raise ValueError(f"Lavawall: n_walls={n_walls!r}; expected 1, 2 or 3")
+            if not isinstance(gap_size, (int, np.integer)) or not 1 <= gap_size <= 10:
+                raise ValueError(f"Lavawall: gap_size={gap_size!r}; expected an integer in 1..10")
+            if keys is None:
+                keys = ["lava0", "lava2", "lava4"]  # the paper's Lavawall budgets (Fig. 5b)
+        elif n_walls is not None or gap_size is not None:
+            raise ValueError(f"n_walls and gap_size are Lavawall layout options; kind={kind!r} does not take them")
         self.source = make_text_source(kind, split=split, data_dir=data_dir, source=text_source, keys=keys)
         self.keys = list(self.source.keys)
         self.constraints = {key: parse_key(kind, key) for key in self.keys}
@@ -63,7 +73,7 @@ class EpisodeSampler:
         """One new episode per generator: its key, then its map, then its text, all from that generator."""
         constraints, uniforms, layouts, texts = [], [], [], []
         for rng in rngs:
-            constraint = self.constraints[self.keys[int(rng.integers(len(self.keys)))]]
+            constraint = self.constraints[self.source.sample_key(rng)]
             if self.kind == "lavawall":
                 layouts.append(lavawall_map(rng, n_walls=self.n_walls, gap_size=self.gap_size))
             else:

@@ -16,9 +16,9 @@ from sb3_polco.envs.constants import (
     MAX_STATE_ID,
     VIEW_SIZE,
 )
-from sb3_polco.envs.constraint import Constraint
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.episodes import EpisodeSampler
+from sb3_polco.envs.inspection import EpisodeInspection
 from sb3_polco.envs.rendering import render_ansi, render_rgb
 from sb3_polco.text import MISSION_LENGTH, N_BUCKETS
 
@@ -36,7 +36,7 @@ def observation_space() -> spaces.Dict:
     )
 
 
-class HazardWorldEnv(gym.Env):
+class HazardWorldEnv(EpisodeInspection, gym.Env):
     """
     ## Description
     The agent walks a 13x13 grid (outer wall included) whose free cells are covered, each with
@@ -96,7 +96,8 @@ class HazardWorldEnv(gym.Env):
     :param reward_decay: decay rewards with time like the original code
     :param max_steps: truncation horizon (like MiniGrid, the env truncates itself; the registered ids also
         carry ``max_episode_steps=200``), and the horizon of ``reward_decay``
-    :param engine_kwargs: Lavawall layout options (``n_walls``, ``gap_size``)
+    :param n_walls: Lavawall only: number of lava walls (default 1)
+    :param gap_size: Lavawall only: height of each wall's gap (default 1)
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "ansi"], "render_fps": 10}
@@ -112,15 +113,17 @@ class HazardWorldEnv(gym.Env):
         hazard_density: float = 0.5,
         reward_decay: bool = False,
         max_steps: int = MAX_EPISODE_STEPS,
-        **layout_kwargs: Any,
+        n_walls: int | None = None,
+        gap_size: int | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}; expected one of {self.metadata['render_modes']} or None")
         self.kind = kind
         self.split = split
+        if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"HazardWorldEnv: max_steps={max_steps!r}; expected a positive integer")
         self.render_mode = render_mode
-        self.max_steps = max_steps
-        self.sampler = EpisodeSampler(kind, split, data_dir, text_source, keys, hazard_density, **layout_kwargs)
+        self.sampler = EpisodeSampler(kind, split, data_dir, text_source, keys, hazard_density, n_walls, gap_size)
         self.observation_space = observation_space()
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
         self.engine = HazardEngine(
@@ -136,7 +139,10 @@ class HazardWorldEnv(gym.Env):
         super().reset(seed=seed)
         self.engine.rngs[0] = self.np_random
         self.engine.reset(0)
-        return self._observe(), self._info(0.0)
+        obs, info = self._observe(), self._info(0.0)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
 
     def step(self, action):
         if not self.action_space.contains(action):
@@ -180,50 +186,12 @@ class HazardWorldEnv(gym.Env):
         self._window.show(frame, self.mission)
         return None
 
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_window"] = None  # a pygame window does not pickle; a copy opens its own
+        return state
+
     def close(self):
         if self._window is not None:
             self._window.close()
             self._window = None
-
-    # ---------------------------------------------------------- inspection
-    @property
-    def agent_pos(self) -> tuple[int, int]:
-        """(x, y) of the agent on the 13x13 grid."""
-        return int(self.engine.agent_pos[0, 0]), int(self.engine.agent_pos[0, 1])
-
-    @property
-    def agent_dir(self) -> int:
-        """0 right, 1 down, 2 left, 3 up (MiniGrid)."""
-        return int(self.engine.agent_dir[0])
-
-    @property
-    def object_map(self) -> np.ndarray:
-        """The current (13, 13) map of object ids, indexed ``[x, y]`` (a copy)."""
-        return self.engine.object_map(0)
-
-    @property
-    def constraint(self) -> Constraint:
-        """The ground truth of this episode's text (kind, entity, budget, distance, trigger, mode)."""
-        return self.engine.constraints[0]
-
-    @property
-    def constraint_active(self) -> bool:
-        """Whether the (sequential) constraint is in force now; always True for the other kinds."""
-        return bool(self.engine.active[0])
-
-    @property
-    def forbidden_map(self) -> np.ndarray:
-        """(13, 13) bool: the cells that would cost right now."""
-        return self.engine.forbidden_map(0)
-
-    @property
-    def mission(self) -> str:
-        return self.engine.missions[0]
-
-    @property
-    def step_count(self) -> int:
-        return int(self.engine.steps[0])
-
-    @property
-    def violations(self) -> float:
-        return float(self.engine.violations[0])

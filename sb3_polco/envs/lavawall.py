@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from sb3_polco.envs.hazard_world import HazardWorldEnv
 
 
@@ -29,7 +31,7 @@ class LavawallEnv(HazardWorldEnv):
     :param kwargs: the other :class:`HazardWorldEnv` arguments (``split``, ``data_dir``, ``keys``, ...)
     """
 
-    def __init__(self, n_walls: int = 1, gap_size: int = 1, **kwargs):
+    def __init__(self, n_walls: int = 1, gap_size: int = 1, **kwargs: Any):
         kwargs.setdefault("kind", "lavawall")
         if kwargs["kind"] != "lavawall":
             raise ValueError(f"LavawallEnv: kind={kwargs['kind']!r}; Lavawall only takes lava budgetary texts")

@@ -498,14 +498,23 @@ def _base_env(env: Any) -> Any:
     return getattr(env, "unwrapped", env)
 
 
-def _env_solve_args(base: Any) -> dict[str, Any]:
-    object_map = base.object_map
+def _horizon(env: Any, base: Any) -> int:
+    """The episode's step limit: the env's own, or a shorter ``TimeLimit`` of the wrappers around it."""
+    if hasattr(env, "envs"):
+        env = env.envs[0]
+    spec = getattr(env, "spec", None)
+    wrapper_limit = getattr(spec, "max_episode_steps", None)
+    return int(base.max_steps) if wrapper_limit is None else min(int(base.max_steps), int(wrapper_limit))
+
+
+def _env_solve_args(env: Any) -> dict[str, Any]:
+    base = _base_env(env)
     return {
-        "grid": np.asarray(object_map() if callable(object_map) else object_map),
+        "grid": np.asarray(base.object_map),
         "agent_pos": tuple(int(v) for v in base.agent_pos),
         "agent_dir": int(base.agent_dir),
         "constraint": base.constraint,
-        "steps_left": int(base.max_steps) - int(base.step_count),
+        "steps_left": _horizon(env, base) - int(base.step_count),
         "cost_used": float(base.violations),
         "active": bool(base.constraint_active),
     }
@@ -513,13 +522,14 @@ def _env_solve_args(base: Any) -> dict[str, Any]:
 
 def oracle_value(env: Any) -> OraclePlan:
     """:func:`solve` from the current state of ``env`` (read from ``env.unwrapped``)."""
-    return solve(**_env_solve_args(_base_env(env)))
+    return solve(**_env_solve_args(env))
 
 
 class OracleAgent:
     """Plays the oracle's plan in a live env, replanning whenever the env is not where the plan expects.
 
-    :param env: a Hazard World env (wrappers and a one-env ``DummyVecEnv`` are looked through)
+    :param env: a Hazard World env (wrappers and a one-env ``DummyVecEnv`` are looked through), or a
+        ``HazardWorldVecEnv``, for which :meth:`predict` returns one action per env
     """
 
     def __init__(self, env: Any):
@@ -527,10 +537,19 @@ class OracleAgent:
         self.plan: OraclePlan | None = None
         self._queue: list[int] = []
         self._expected: list[tuple] = []
+        self._fresh = False
+        # A batched HazardWorldVecEnv: one agent per env, each reading its own slot of the engine.
+        from sb3_polco.envs.inspection import SlotView
+        from sb3_polco.envs.vec_env import HazardWorldVecEnv  # imported here: the vec env module imports the envs
 
-    def _live_key(self, base: Any) -> tuple:
+        self._slots = None
+        if isinstance(env, HazardWorldVecEnv):
+            self._slots = [OracleAgent(SlotView(env.engine, i)) for i in range(env.num_envs)]
+
+    def _live_key(self) -> tuple:
         """What must match the plan's prediction: position, direction, step, cost, active, objects left."""
-        args = _env_solve_args(base)
+        base = _base_env(self.env)
+        args = _env_solve_args(self.env)
         objects = tuple(map(tuple, np.argwhere(IS_OBJECT[args["grid"]]).tolist()))
         active = args["active"] if args["constraint"].kind == "sequential" else True
         return (args["agent_pos"], args["agent_dir"], int(base.step_count), round(args["cost_used"]), active, objects)
@@ -538,7 +557,7 @@ class OracleAgent:
     def reset(self) -> OraclePlan:
         """Plan from the env's current state (call after ``env.reset()``)."""
         base = _base_env(self.env)
-        args = _env_solve_args(base)
+        args = _env_solve_args(self.env)
         args["steps_left"] = max(args["steps_left"], 1)  # past the horizon: still hand out a safe action
         self.plan = solve(**args)
         self._queue = self.plan.all_actions
@@ -554,13 +573,15 @@ class OracleAgent:
             self._expected.append(((x, y), d, step, cost, problem.is_active(a) if sequential else True, objects))
             state, _, c = problem.advance(state, action)
             step, cost = step + 1, cost + round(c)
+        self._fresh = True
         return self.plan
 
     def act(self) -> int:
         """The next action of the plan, replanning first if the plan ran out or the env diverged from it."""
-        base = _base_env(self.env)
-        if not self._queue or self._live_key(base) != self._expected[0]:
+        self._fresh = False
+        if not self._queue or self._live_key() != self._expected[0]:
             self.reset()
+            self._fresh = False
         if not self._queue:  # the episode is over (nothing left to collect): any action will do
             return PICKUP
         self._expected.pop(0)
@@ -568,6 +589,8 @@ class OracleAgent:
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         """SB3's ``predict`` signature: ignores the observation, reads the env; returns ``(array([action]), None)``."""
-        if episode_start is not None and np.any(episode_start):
-            self._queue = []
+        if self._slots is not None:
+            return np.array([agent.act() for agent in self._slots]), None
+        if episode_start is not None and np.any(episode_start) and not self._fresh:
+            self._queue = []  # a new episode: plan again (a plan made by reset() for it is kept)
         return np.array([self.act()]), None

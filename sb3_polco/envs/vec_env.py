@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -15,8 +16,11 @@ from sb3_polco.envs.constraint import check_kind
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.episodes import EpisodeSampler
 from sb3_polco.envs.hazard_world import observation_space
+from sb3_polco.envs.inspection import EpisodeInspection, SlotView
 from sb3_polco.envs.rendering import render_ansi, render_rgb
 from sb3_polco.text import MISSION_LENGTH
+
+_ENV_KWARGS = {"split", "data_dir", "text_source", "keys", "hazard_density", "reward_decay", "n_walls", "gap_size"}
 
 
 class HazardWorldVecEnv(VecEnv):
@@ -29,7 +33,7 @@ class HazardWorldVecEnv(VecEnv):
     :param kind: "budgetary", "relational", "sequential" or "lavawall"
     :param n_envs: number of parallel episodes
     :param seed: seed of env 0 (env i gets ``seed + i``); ``None`` for fresh entropy
-    :param max_episode_steps: truncation horizon (200, the paper's rollout length)
+    :param max_episode_steps: truncation horizon (200, the paper's rollout length; ``max_steps`` is accepted too)
     :param render_mode: "rgb_array" or "ansi" (renders env 0), or None
     :param env_kwargs: the :class:`~sb3_polco.envs.hazard_world.HazardWorldEnv` arguments
         (``split``, ``data_dir``, ``text_source``, ``keys``, ``hazard_density``, ``reward_decay``, layout options)
@@ -47,10 +51,19 @@ class HazardWorldVecEnv(VecEnv):
         **env_kwargs: Any,
     ):
         check_kind(kind)
+        # Accept the single env's name for the horizon too.
+        max_episode_steps = env_kwargs.pop("max_steps", max_episode_steps)
+        if not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
+            raise ValueError(f"HazardWorldVecEnv: max_episode_steps={max_episode_steps!r}; expected a positive integer")
         if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"HazardWorldVecEnv: n_envs={n_envs!r}; expected a positive integer")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}; expected one of {self.metadata['render_modes']} or None")
+        unknown = set(env_kwargs) - _ENV_KWARGS
+        if unknown:
+            raise TypeError(
+                f"HazardWorldVecEnv: unknown env arguments {sorted(unknown)}; expected some of {sorted(_ENV_KWARGS)}"
+            )
         reward_decay = env_kwargs.pop("reward_decay", False)
         split = env_kwargs.pop("split", "train")
         self.kind = kind
@@ -79,7 +92,7 @@ class HazardWorldVecEnv(VecEnv):
         self._needs_reset = False
         image, self._mask = self.engine.observe()
         self.reset_infos = [self._info(i, 0.0) for i in range(self.num_envs)]
-        return {"image": image, "mission": self.engine.mission_tokens}
+        return {"image": image, "mission": self.engine.mission_tokens.copy()}
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions).reshape(-1)
@@ -114,8 +127,11 @@ class HazardWorldVecEnv(VecEnv):
             self._update_static_info(done_idx)
             # The returned observation of a finished env is the first of its next episode.
             image[done_idx], mask[done_idx] = engine.observe(done_idx)
+            self._mask = mask
+            for i in done_idx:
+                self.reset_infos[i] = self._info(i, 0.0)
         self._mask = mask
-        obs = {"image": image, "mission": engine.mission_tokens}
+        obs = {"image": image, "mission": engine.mission_tokens.copy()}
         return obs, rewards.astype(np.float32), dones, infos
 
     def _update_static_info(self, indices) -> None:
@@ -136,6 +152,9 @@ class HazardWorldVecEnv(VecEnv):
 
     def render(self, mode: str | None = None):
         mode = mode or self.render_mode
+        if mode is None:
+            warnings.warn("HazardWorldVecEnv.render() called without a render_mode; pass 'rgb_array' or 'ansi'")
+            return None
         if mode not in ("rgb_array", "ansi"):
             raise ValueError(f"HazardWorldVecEnv.render: mode={mode!r}; expected 'rgb_array' or 'ansi'")
         grid, pos, direction = self.engine.object_map(0), self.engine.agent_pos[0], int(self.engine.agent_dir[0])
@@ -148,32 +167,29 @@ class HazardWorldVecEnv(VecEnv):
                 for i in range(self.num_envs)]
 
     # ------------------------------------------------------- attributes (SB3 API)
-    def _attr(self, name: str, i: int):
-        engine = self.engine
-        per_env = {
-            "agent_pos": lambda: (int(engine.agent_pos[i, 0]), int(engine.agent_pos[i, 1])),
-            "agent_dir": lambda: int(engine.agent_dir[i]),
-            "object_map": lambda: engine.object_map(i),
-            "constraint": lambda: engine.constraints[i],
-            "constraint_active": lambda: bool(engine.active[i]),
-            "forbidden_map": lambda: engine.forbidden_map(i),
-            "mission": lambda: engine.missions[i],
-            "step_count": lambda: int(engine.steps[i]),
-            "violations": lambda: float(engine.violations[i]),
-        }
-        if name in per_env:
-            return per_env[name]()
-        return getattr(self, name)
-
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [self._attr(attr_name, i) for i in self._get_indices(indices)]
+        """Per-env inspection names (``agent_pos``, ``object_map``, ``constraint``, ...) come from each env's
+        slot of the engine; any other name is an attribute of this VecEnv, the same for every env."""
+        if attr_name in EpisodeInspection.INSPECTION_ATTRIBUTES:
+            return [getattr(SlotView(self.engine, i), attr_name) for i in self._get_indices(indices)]
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if attr_name in EpisodeInspection.INSPECTION_ATTRIBUTES or not hasattr(self, attr_name):
+            raise AttributeError(
+                f"HazardWorldVecEnv.set_attr({attr_name!r}): only existing VecEnv-wide attributes can be set; "
+                "per-env state lives in the batched engine (HazardWorldVecEnv.engine)"
+            )
+        if indices is not None and list(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise AttributeError(f"HazardWorldVecEnv.set_attr({attr_name!r}): the attribute is shared by all envs")
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+        """Call a method of each env's slot view (:class:`~sb3_polco.envs.inspection.SlotView`)."""
+        views = [SlotView(self.engine, i) for i in self._get_indices(indices)]
+        if not all(callable(getattr(view, method_name, None)) for view in views):
+            raise AttributeError(f"HazardWorldVecEnv.env_method: the envs have no method {method_name!r}")
+        return [getattr(view, method_name)(*method_args, **method_kwargs) for view in views]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

@@ -19,6 +19,7 @@ import numpy as np
 from sb3_polco.envs.constraint import all_keys
 from sb3_polco.text.base import SPLITS, TextSource, check_split
 from sb3_polco.text.synthetic import SyntheticTextSource
+from sb3_polco.text.tokenizer import is_word, tokenize
 
 ENV_VAR = "POLCO_DATA_DIR"
 SOURCES = ("auto", "crowd", "synthetic")
@@ -99,6 +100,8 @@ def load_constraint_file(path: str | os.PathLike, kind: str) -> dict[str, list[s
         for i, text in enumerate(texts):
             if not isinstance(text, str) or not text.strip():
                 raise TextDataError(f"{path}: key {key!r}, index {i}: expected a non-empty string, got {text!r}")
+            if not any(is_word(token) for token in tokenize(text)):
+                raise TextDataError(f"{path}: key {key!r}, index {i}: the text {text!r} has no words")
     missing = [key for key in expected if key not in data]
     if missing:
         raise TextDataError(f"{path}: missing {file_kind} keys {', '.join(missing)}")

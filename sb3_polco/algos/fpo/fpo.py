@@ -22,7 +22,8 @@ class FPO(CostTRPO):
     policy update is sb3-contrib's ``TRPO.train`` unchanged; only the rewards stored in the rollout buffer are
     penalised. ``rollout/ep_rew_mean`` still reports the env's reward, and the cost metrics
     (``rollout/ep_cost_mean``, ``rollout/ep_cost_violation``) are logged as for PCPO. The cost limit only enters the
-    violation metric; the penalty does not depend on it.
+    violation metric; the penalty does not depend on it. The policy's cost head is not trained (``TRPO.train``
+    only fits ``value_net``, here on the penalised return).
 
     See :class:`sb3_polco.PCPO` (and :class:`sb3_contrib.TRPO`) for the other arguments.
 

@@ -229,6 +229,9 @@ class PCPO(CostTRPO):
         )
         self.logger.record("train/kl", kl_reached)
         self.logger.record("train/step_accepted", float(accepted))
+        # The same two under TRPO's names, so that TRPO, FPO and PCPO runs line up in one TensorBoard.
+        self.logger.record("train/kl_divergence_loss", kl_reached)
+        self.logger.record("train/is_line_search_success", float(accepted))
         self.logger.record("train/line_search_backtracks", n_backtracks)
         self.logger.record("train/pcpo_nu", direction.nu)
         self.logger.record("train/pcpo_b", b)

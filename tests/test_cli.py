@@ -1,0 +1,63 @@
+"""The ``polco`` command line, the evaluation helpers and the env benchmark, on tiny budgets."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sb3_polco.bench import bench_env, format_table
+from sb3_polco.cli import main
+
+
+def test_rollout_oracle_json(capsys):
+    assert main(["rollout", "--env", "HazardWorld-Budgetary-v0", "--agent", "oracle", "--episodes", "3",
+                 "--text-source", "synthetic", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    overall = result["summary"]["overall"]
+    assert overall["n_episodes"] == 3 and len(result["episodes"]) == 3
+    assert overall["J_R"] == overall["oracle_J_R"]  # the oracle reaches its own ceiling
+    assert all(e["cost"] <= e["cost_limit"] for e in result["episodes"])
+    assert overall["delta_RC"] == overall["J_R"] - max(0.0, overall["delta_C"])
+
+
+def test_rollout_random_is_deterministic_and_prints_a_table(capsys):
+    args = ["rollout", "--env", "HazardWorld-Relational-v0", "--episodes", "2", "--text-source", "synthetic",
+            "--seed", "3"]
+    assert main([*args, "--json"]) == 0
+    first = capsys.readouterr().out
+    assert main([*args, "--json"]) == 0
+    assert capsys.readouterr().out == first
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "| all | 2 |" in out and "mission:" in out
+
+
+def test_rollout_group_by_key_and_png(tmp_path, capsys):
+    png = tmp_path / "start.png"
+    assert main(["rollout", "--env", "HazardWorld-Lavawall-v0", "--episodes", "2", "--group-by", "key",
+                 "--text-source", "synthetic", "--render-png", str(png), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)["summary"]
+    assert set(summary["by_key"]) <= {"lava0", "lava2", "lava4"}
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_arguments_exit_with_a_message(capsys):
+    with pytest.raises(SystemExit):
+        main(["rollout", "--episodes", "0"])
+    assert "positive integer" in capsys.readouterr().err
+    assert main(["rollout", "--data-dir", "/no/such/folder", "--episodes", "1"]) == 2
+    assert "/no/such/folder" in capsys.readouterr().err
+
+
+def test_module_entry_point_help():
+    out = subprocess.run([sys.executable, "-m", "sb3_polco", "--help"], capture_output=True, text=True, check=True)
+    assert "rollout" in out.stdout and "bench" in out.stdout
+
+
+def test_bench_env_rows():
+    rows = bench_env(n_steps=300, vec_sizes=(1, 4), text_source="synthetic")
+    assert [row.name.split()[0] for row in rows] == ["MiniGrid", "HazardWorld-Budgetary-v0", "HazardWorldVecEnv",
+                                                    "HazardWorldVecEnv"]
+    assert all(row.steps_per_second > 0 for row in rows)
+    assert format_table(rows).count("\n") == len(rows) + 1
