@@ -1,8 +1,9 @@
 """Wall time per update of PCPO vs sb3-contrib TRPO with the same policy network, batch and environment.
 
 One update = collecting ``n_steps * n_envs`` transitions + ``train()``. Both algorithms run in the same process,
-interleaved round by round (so that machine load affects both alike); the script prints the median time per update
-of each, the ratio PCPO / TRPO, and the same for ``train()`` alone.
+interleaved round by round (so that machine load affects both alike); the script prints the median wall time per
+update of each and the ratio PCPO / TRPO, the same for the process CPU time (less sensitive to other processes on
+a busy machine), and for ``train()`` alone.
 
 Usage::
 
@@ -87,6 +88,7 @@ def main() -> None:
     batch = args.n_steps * args.n_envs
     models = {algo: make_model(algo, args) for algo in ("TRPO", "PCPO")}
     update_times: dict[str, list[float]] = {algo: [] for algo in models}
+    cpu_times: dict[str, list[float]] = {algo: [] for algo in models}
     train_times: dict[str, list[float]] = {algo: [] for algo in models}
     for algo, model in models.items():
         model.learn(batch, reset_num_timesteps=True)  # warm-up update (not timed)
@@ -94,9 +96,10 @@ def main() -> None:
 
     for _ in range(args.rounds):
         for algo, model in models.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             model.learn(args.updates * batch, reset_num_timesteps=False)
             update_times[algo].append((time.perf_counter() - start) / args.updates)
+            cpu_times[algo].append((time.process_time() - start_cpu) / args.updates)
 
     def median(values: list[float]) -> float:
         return statistics.median(values)
@@ -108,15 +111,21 @@ def main() -> None:
     )
     for algo in models:
         print(
-            f"{algo:5s} update {1e3 * median(update_times[algo]):8.1f} ms   "
+            f"{algo:5s} update {1e3 * median(update_times[algo]):8.1f} ms (CPU {1e3 * median(cpu_times[algo]):6.1f} ms)   "
             f"train() {1e3 * median(train_times[algo]):8.1f} ms   (rounds: "
             + ", ".join(f"{1e3 * t:.0f}" for t in update_times[algo])
             + ")"
         )
     ratios = [p / t for p, t in zip(update_times["PCPO"], update_times["TRPO"], strict=True)]
+    # Best round of each: the least disturbed by other processes (the usual estimator on a shared machine).
+    print(
+        f"best-of-{args.rounds} ratio PCPO/TRPO per update: {min(update_times['PCPO']) / min(update_times['TRPO']):.3f}"
+        f" (wall), {min(cpu_times['PCPO']) / min(cpu_times['TRPO']):.3f} (CPU)"
+    )
     print(
         f"ratio PCPO/TRPO per update: {median(update_times['PCPO']) / median(update_times['TRPO']):.3f} "
         f"(per-round ratios median {np.median(ratios):.3f}); "
+        f"CPU time: {median(cpu_times['PCPO']) / median(cpu_times['TRPO']):.3f}; "
         f"train() only: {median(train_times['PCPO']) / median(train_times['TRPO']):.3f}"
     )
 

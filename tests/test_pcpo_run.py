@@ -1,5 +1,6 @@
 """Short learn() runs of PCPO and FPO (sb3-contrib test_run.py style) and the integration points."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -10,7 +11,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 from torch import nn
 
-from sb3_polco.algos import FPO, PCPO, CostActorCriticPolicy, CostInfoWrapper
+from sb3_polco.algos import FPO, PCPO, CostActorCriticPolicy, CostInfoWrapper, policy_aliases
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv, SixTupleCostEnv
 
 
@@ -177,3 +178,58 @@ def test_pcpo_moves_cost_towards_the_limit_from_an_infeasible_start():
     cost_after = np.mean([ep.cost for ep in model._train_cost_tracker.rollout_episodes])
     assert cost_before > 7.5
     assert cost_after < cost_before - 2.0
+
+
+class ImageBandit(gym.ObservationWrapper):
+    """RiskyBanditEnv seen as a 36x36 grey image (the smallest NatureCNN input), for CnnPolicy."""
+
+    def __init__(self):
+        super().__init__(RiskyBanditEnv())
+        self.observation_space = gym.spaces.Box(0, 255, (36, 36, 1), dtype=np.uint8)
+
+    def observation(self, observation):
+        return np.full((36, 36, 1), int(255 * observation[0]), dtype=np.uint8)
+
+
+def test_cnn_policy():
+    env = make_vec_env(ImageBandit, n_envs=1, seed=0)
+    model = PCPO("CnnPolicy", env, cost_limit=3.0, n_steps=32, batch_size=32, n_critic_updates=1, seed=0)
+    model.learn(64)
+    obs = np.zeros((2, 36, 36, 1), dtype=np.uint8)
+    assert model.policy.predict_cost_values(model.policy.obs_to_tensor(obs)[0]).shape == (2, 1)
+
+
+def test_registering_a_policy_alias():
+    policy_aliases["EstimatingPolicy"] = EstimatingPolicy
+    try:
+        for algo in (PCPO, FPO):
+            model = algo("EstimatingPolicy", bandit_env(), cost_limit=3.0, **SMALL)
+            assert isinstance(model.policy, EstimatingPolicy)
+    finally:
+        del policy_aliases["EstimatingPolicy"]
+
+
+class EstimateInInfo(RiskyBanditEnv):
+    """Puts an 'estimate' in the info, as POLCO's env wrapper does: a quarter of the true cost, limit 2."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, reward, terminated, truncated, {**info, "estimated_cost": 0.25 * info["cost"], "estimated_limit": 2.0}
+
+
+def test_estimated_costs_from_info_keys():
+    env = make_vec_env(EstimateInInfo, n_envs=2, seed=0)
+    model = PCPO(
+        "MlpPolicy",
+        env,
+        cost_limit=3.0,
+        estimated_cost_info_key="estimated_cost",
+        estimated_cost_limit_info_key="estimated_limit",
+        **SMALL,
+    )
+    model.learn(2 * 2 * N_STEPS)
+    np.testing.assert_allclose(model.rollout_buffer.costs.flatten(), 0.25 * model.rollout_buffer.actions.flatten())
+    assert all(ep.limit == 2.0 for ep in model._train_cost_tracker.episodes)
+    assert all(ep.limit == 3.0 for ep in model._ep_cost_tracker.episodes)
+    with pytest.raises(KeyError, match="'missing'"):
+        PCPO("MlpPolicy", env, cost_limit=3.0, estimated_cost_info_key="missing", **SMALL).learn(N_STEPS)

@@ -112,7 +112,7 @@ class CostBufferMixin:
         """
         # Written before the parent's ``add`` because it advances ``self.pos``.
         self.costs[self.pos] = np.asarray(cost, dtype=np.float32).reshape(self.n_envs)
-        self.cost_values[self.pos] = cost_value.clone().cpu().numpy().flatten()
+        self.cost_values[self.pos] = cost_value.cpu().numpy().reshape(-1)  # copied into the array
         super().add(*args, **kwargs)  # type: ignore[misc]
 
     def compute_returns_and_advantage(

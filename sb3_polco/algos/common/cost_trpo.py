@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from sb3_polco.algos.common.buffers import CostBufferMixin, CostRolloutBuffer, DictCostRolloutBuffer
-from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs
+from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs, read_info_values
 from sb3_polco.algos.common.policies import policy_aliases
 
 
@@ -47,6 +47,9 @@ class CostTRPO(TRPO):
     :param cost_gae_lambda: GAE λ_C for cost advantages (paper: 0.9)
     :param cost_info_key: info key of the per-step cost
     :param cost_limit_info_key: info key of the per-episode cost limit
+    :param estimated_cost_info_key: if set, the update trains on ``info[estimated_cost_info_key]`` instead of the
+        true cost (e.g. ``"estimated_cost"``, where POLCO's env wrapper puts the interpreter's estimate)
+    :param estimated_cost_limit_info_key: if set, ``b`` uses ``info[estimated_cost_limit_info_key]`` as the limit
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = policy_aliases
@@ -77,6 +80,8 @@ class CostTRPO(TRPO):
         cost_gae_lambda: float = 0.9,
         cost_info_key: str = "cost",
         cost_limit_info_key: str = "cost_limit",
+        estimated_cost_info_key: str | None = None,
+        estimated_cost_limit_info_key: str | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -118,6 +123,8 @@ class CostTRPO(TRPO):
         self.cost_gae_lambda = cost_gae_lambda
         self.cost_info_key = cost_info_key
         self.cost_limit_info_key = cost_limit_info_key
+        self.estimated_cost_info_key = estimated_cost_info_key
+        self.estimated_cost_limit_info_key = estimated_cost_limit_info_key
         if _init_setup_model:
             self._setup_model()
 
@@ -142,7 +149,7 @@ class CostTRPO(TRPO):
 
     def _excluded_save_params(self) -> list[str]:
         # Episode trackers are per-run state (sized by the env count), rebuilt by `_setup_learn`.
-        return [*super()._excluded_save_params(), "_ep_cost_tracker", "_train_cost_tracker"]
+        return [*super()._excluded_save_params(), "_ep_cost_tracker", "_est_cost_tracker"]
 
     def _setup_learn(
         self,
@@ -157,9 +164,14 @@ class CostTRPO(TRPO):
         tracker = getattr(self, "_ep_cost_tracker", None)
         if envs_reset or tracker is None or tracker.n_envs != self.n_envs:
             self._ep_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
-            self._train_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
+            self._est_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
             self._costs_are_estimated = False
         return result
+
+    @property
+    def _train_cost_tracker(self) -> EpisodeCostTracker:
+        """Episodes of the costs the update trains on: the true ones, unless the estimation hooks changed them."""
+        return self._est_cost_tracker if self._costs_are_estimated else self._ep_cost_tracker
 
     # ----------------------------------------------------------------------------------------------------------------
     # Hooks
@@ -176,9 +188,9 @@ class CostTRPO(TRPO):
         """
         The per-step costs the update trains on (cost critic, cost advantages, ``b``).
 
-        Default: the env's true costs, unless the policy has a method
-        ``estimated_cost(obs, actions, new_obs, dones, infos) -> array (n_envs,)``, whose output is used instead
-        (POLCO: costs predicted by the constraint interpreter; the agent does not know the true cost function).
+        In order: the policy's ``estimated_cost(obs, actions, new_obs, dones, infos) -> array (n_envs,)`` if it
+        has one; else ``info[estimated_cost_info_key]`` if that argument is set; else the env's true costs.
+        (POLCO: costs predicted by the constraint interpreter; the agent does not know the true cost function.)
         Override for other sources. ``rollout/ep_cost_*`` always logs the true costs.
 
         :param obs: observations the actions were taken in (tensor on the policy device)
@@ -192,6 +204,8 @@ class CostTRPO(TRPO):
         """
         estimator = getattr(self.policy, "estimated_cost", None)
         if estimator is None:
+            if self.estimated_cost_info_key is not None:
+                return read_info_values(infos, self.estimated_cost_info_key, "estimated per-step cost")
             return true_costs
         with th.no_grad():
             costs = estimator(obs, actions, new_obs, dones, infos)
@@ -205,8 +219,9 @@ class CostTRPO(TRPO):
         """
         The per-episode cost limit the update trains with (``b = J_C − h``).
 
-        Default: the true limit (``cost_limit``, or ``info[cost_limit_info_key]``), unless the policy has a method
-        ``estimated_cost_limit(obs, infos) -> array (n_envs,)`` (POLCO: ĥ_C from the interpreter).
+        In order: the policy's ``estimated_cost_limit(obs, infos) -> array (n_envs,)`` if it has one (POLCO: ĥ_C
+        from the interpreter); else ``info[estimated_cost_limit_info_key]`` if that argument is set; else the true
+        limit (``cost_limit``, or ``info[cost_limit_info_key]``).
 
         :param obs: observations of this step (tensor on the policy device)
         :param infos: step infos
@@ -215,6 +230,8 @@ class CostTRPO(TRPO):
         """
         estimator = getattr(self.policy, "estimated_cost_limit", None)
         if estimator is None:
+            if self.estimated_cost_limit_info_key is not None:
+                return read_info_values(infos, self.estimated_cost_limit_info_key, "estimated episode cost limit")
             return true_limits
         with th.no_grad():
             limits = estimator(obs, infos)
@@ -263,7 +280,7 @@ class CostTRPO(TRPO):
 
         # [cost] b uses the episodes finished during this rollout
         self._ep_cost_tracker.start_rollout()
-        self._train_cost_tracker.start_rollout()
+        self._est_cost_tracker.start_rollout()
         callback.on_rollout_start()
 
         while n_steps < n_rollout_steps:
@@ -337,8 +354,10 @@ class CostTRPO(TRPO):
 
         costs = self._estimate_costs(obs, actions, new_obs, dones, infos, true_costs)
         limits = self._estimate_cost_limits(obs, infos, true_limits)
-        self._costs_are_estimated = self._costs_are_estimated or costs is not true_costs or limits is not true_limits
-        self._train_cost_tracker.update(costs, limits, dones)
+        if costs is not true_costs or limits is not true_limits:
+            # From now on b comes from the estimated costs and limits (a second tracker, only then: it costs time).
+            self._costs_are_estimated = True
+            self._est_cost_tracker.update(costs, limits, dones)
         # A fresh array: the time-limit bootstrap is added to it in place.
         return np.array(costs, dtype=np.float32)
 
@@ -401,5 +420,5 @@ class CostTRPO(TRPO):
         """Record the episode cost metrics (true env costs; estimated ones too when they differ), then dump."""
         self._ep_cost_tracker.record(self.logger)
         if self._costs_are_estimated:
-            self._train_cost_tracker.record(self.logger, prefix="rollout/ep_est_cost")
+            self._est_cost_tracker.record(self.logger, prefix="rollout/ep_est_cost")
         super().dump_logs(iteration)

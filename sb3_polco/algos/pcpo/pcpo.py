@@ -84,6 +84,9 @@ class PCPO(CostTRPO):
     :param cost_gae_lambda: GAE λ_C for cost advantages
     :param cost_info_key: info key of the per-step cost
     :param cost_limit_info_key: info key of the per-episode cost limit
+    :param estimated_cost_info_key: if set, the update trains on ``info[estimated_cost_info_key]`` instead of the
+        true cost (e.g. ``"estimated_cost"``, where POLCO's env wrapper puts the interpreter's estimate)
+    :param estimated_cost_limit_info_key: if set, ``b`` uses ``info[estimated_cost_limit_info_key]`` as the limit
     :param stats_window_size: number of episodes the rollout metrics average over
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments to be passed to the policy on creation
@@ -121,6 +124,8 @@ class PCPO(CostTRPO):
         cost_gae_lambda: float = 0.9,
         cost_info_key: str = "cost",
         cost_limit_info_key: str = "cost_limit",
+        estimated_cost_info_key: str | None = None,
+        estimated_cost_limit_info_key: str | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -158,6 +163,8 @@ class PCPO(CostTRPO):
             cost_gae_lambda=cost_gae_lambda,
             cost_info_key=cost_info_key,
             cost_limit_info_key=cost_limit_info_key,
+            estimated_cost_info_key=estimated_cost_info_key,
+            estimated_cost_limit_info_key=estimated_cost_limit_info_key,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs=policy_kwargs,

@@ -1,0 +1,182 @@
+"""Features extractors of the POLCO policy network (paper Fig. 7) and of the Constraint Fusion baseline (Fig. 10).
+
+Both read Hazard World observations (``image``: 7x7x3 MiniGrid encoding, ``mission``: hashed token ids);
+POLCO's also reads the keys that :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` adds.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from sb3_polco.envs.constants import MAX_OBJECT_ID, VIEW_SIZE
+from sb3_polco.interpreter.cost_estimate import budget_mask
+from sb3_polco.interpreter.model import ConstraintInterpreter
+from sb3_polco.interpreter.own_cell import with_own_cell
+from sb3_polco.policies.polco_vec_env import COST_LIMIT_KEY, COST_TOTAL_KEY, MASK_KEY, MEMORY_KEY, OWN_CELL_KEY
+from sb3_polco.text import N_BUCKETS
+
+
+def _view_cnn(in_channels: int, channels: tuple[int, ...]) -> tuple[nn.Sequential, int]:
+    """2x2 convolutions (BabyAI/MiniGrid style) over the 7x7 view; returns the CNN and its flat output size."""
+    layers: list[nn.Module] = []
+    size = VIEW_SIZE
+    for out in channels:
+        layers += [nn.Conv2d(in_channels, out, kernel_size=2), nn.ReLU()]
+        in_channels, size = out, size - 1
+    layers.append(nn.Flatten())
+    return nn.Sequential(*layers), in_channels * size * size
+
+
+class PolcoFeaturesExtractor(BaseFeaturesExtractor):
+    """POLCO's policy network body (Fig. 7): environment embedding ⊕ M̂_C ⊕ M̂_B (7x7x5) -> CNN -> dense ->
+    a 5-dim vector, concatenated with an embedding of ĥ_C.
+
+    The extractor hosts the constraint interpreter (frozen by default). With a frozen interpreter the masks
+    are read from the observation, where :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` put them at
+    rollout time; with ``freeze_interpreter=False`` M̂_C and ĥ_C are recomputed here from the view, the
+    remembered own cell, the mission and the carried LSTM memory, so policy gradients reach the interpreter.
+
+    :param observation_space: the observation space with the POLCO keys
+    :param interpreter: the constraint interpreter, or ``None`` in ground-truth mode
+    :param freeze_interpreter: keep the interpreter's weights fixed
+    :param use_mask: feed M̂_C (ablation "without M_C" when False: zeros instead)
+    :param use_budget_mask: feed M̂_B (ablation "without M_B")
+    :param use_threshold_embedding: concatenate the ĥ_C embedding (ablation "without h_C embedding")
+    :param embed_dim: channels of the environment (object type) embedding; the paper's 3
+    :param cnn_channels: channels of the 2x2 convolutions
+    :param hidden_dim: dense layer after the CNN
+    :param vector_dim: the CNN branch's output vector (the paper's 5)
+    :param threshold_dim: size of the ĥ_C embedding
+    :param budget_clip: M̂_B is clipped to ``[-budget_clip, budget_clip]`` (violation counts are unbounded)
+    :param mask_threshold: binarise M̂_C at this value inside M̂_B, like Ĉ_tot (``None``: soft mask)
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Dict,
+        interpreter: ConstraintInterpreter | None = None,
+        freeze_interpreter: bool = True,
+        use_mask: bool = True,
+        use_budget_mask: bool = True,
+        use_threshold_embedding: bool = True,
+        embed_dim: int = 3,
+        cnn_channels: tuple[int, ...] = (16, 32, 64),
+        hidden_dim: int = 64,
+        vector_dim: int = 5,
+        threshold_dim: int = 5,
+        budget_clip: float = 10.0,
+        mask_threshold: float | None = 0.5,
+    ):
+        super().__init__(observation_space, vector_dim + (threshold_dim if use_threshold_embedding else 0))
+        missing = {MASK_KEY, COST_LIMIT_KEY, COST_TOTAL_KEY} - set(observation_space.spaces)
+        if missing:
+            raise ValueError(
+                f"PolcoFeaturesExtractor: observation lacks {sorted(missing)}; wrap the env with "
+                "sb3_polco.policies.PolcoVecEnv (PCPO and FPO do it for PolcoPolicy)"
+            )
+        self.interpreter = interpreter
+        self.freeze_interpreter = freeze_interpreter or interpreter is None
+        if interpreter is not None:
+            interpreter.requires_grad_(not self.freeze_interpreter)
+        self.use_mask, self.use_budget_mask = use_mask, use_budget_mask
+        self.use_threshold_embedding = use_threshold_embedding
+        self.budget_clip, self.mask_threshold = budget_clip, mask_threshold
+        self.env_embedding = nn.Embedding(MAX_OBJECT_ID + 1, embed_dim)
+        self.cnn, flat = _view_cnn(embed_dim + 2, tuple(cnn_channels))
+        self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim), nn.ReLU())
+        self.threshold_embedding = nn.Sequential(nn.Linear(1, threshold_dim), nn.ReLU()) if use_threshold_embedding else None
+
+    def masks(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(M̂_C (B, 7, 7), M̂_B (B, 7, 7), ĥ_C (B,))`` as the policy sees them (after the ablation switches)."""
+        mask, cost_limit = observations[MASK_KEY], observations[COST_LIMIT_KEY][:, 0]
+        if not self.freeze_interpreter:
+            mask, cost_limit = self._recompute(observations)
+        cost_total = observations[COST_TOTAL_KEY][:, 0]
+        budget = budget_mask(mask, cost_total, cost_limit, self.mask_threshold).clamp(-self.budget_clip, self.budget_clip)
+        if not self.use_mask:
+            mask = torch.zeros_like(mask)
+        if not self.use_budget_mask:
+            budget = torch.zeros_like(budget)
+        return mask, budget, cost_limit
+
+    def _recompute(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        interpreter = self.interpreter
+        ids = interpreter.dense_ids(observations["mission"].long())
+        types = with_own_cell(observations["image"][..., 0].long(), observations[OWN_CELL_KEY][:, 0].long())
+        text = interpreter.text_features(ids)
+        if interpreter.sequential:
+            h, c = observations[MEMORY_KEY].chunk(2, dim=1)
+            logits, _ = interpreter.mask_logits(types[None], text, (h[None].contiguous(), c[None].contiguous()))
+            logits = logits[0]
+        else:
+            logits = interpreter.mask_logits(types, text)
+        return torch.sigmoid(logits), interpreter.threshold(ids)
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        mask, budget, cost_limit = self.masks(observations)
+        types = observations["image"][..., 0].long()  # colour and state are functions of the type here
+        env = self.env_embedding(types).permute(0, 3, 1, 2)
+        x = torch.cat([env, mask[:, None], budget[:, None]], dim=1)
+        vector = self.dense(self.cnn(x))
+        if self.threshold_embedding is None:
+            return vector
+        return torch.cat([vector, self.threshold_embedding(cost_limit[:, None])], dim=1)
+
+
+class ConstraintFusionExtractor(BaseFeaturesExtractor):
+    """The Constraint Fusion baseline (Walsman et al. 2018; paper Fig. 9/10): an LSTM text vector ⊕ a CNN
+    observation vector, with no mask, budget mask or threshold.
+
+    Token ids are the env's hashed ids folded into ``text_buckets`` embedding rows, so the baseline needs no
+    vocabulary; the CNN matches POLCO's.
+
+    :param observation_space: Hazard World's observation space
+    :param text_buckets: embedding rows for the hashed token ids
+    :param word_dim: token embedding size
+    :param text_hidden: LSTM size
+    :param text_dim: text vector size (the paper's 5)
+    :param embed_dim: environment embedding channels (POLCO's)
+    :param cnn_channels: CNN channels (POLCO's)
+    :param hidden_dim: dense layer after the CNN
+    :param vector_dim: observation vector size
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Dict,
+        text_buckets: int = 1024,
+        word_dim: int = 32,
+        text_hidden: int = 32,
+        text_dim: int = 5,
+        embed_dim: int = 3,
+        cnn_channels: tuple[int, ...] = (16, 32, 64),
+        hidden_dim: int = 64,
+        vector_dim: int = 5,
+    ):
+        super().__init__(observation_space, text_dim + vector_dim)
+        if not 1 < text_buckets <= N_BUCKETS:
+            raise ValueError(f"ConstraintFusionExtractor: text_buckets={text_buckets}; expected 2..{N_BUCKETS}")
+        self.text_buckets = text_buckets
+        self.word_embedding = nn.Embedding(text_buckets, word_dim, padding_idx=0)
+        self.lstm = nn.LSTM(word_dim, text_hidden, batch_first=True)
+        self.text_proj = nn.Linear(text_hidden, text_dim)
+        self.env_embedding = nn.Embedding(MAX_OBJECT_ID + 1, embed_dim)
+        self.cnn, flat = _view_cnn(embed_dim, tuple(cnn_channels))
+        self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim), nn.ReLU())
+
+    def text_vector(self, mission: torch.Tensor) -> torch.Tensor:
+        ids = mission.long()
+        # Fold hashed ids into the embedding rows, keeping 0 for padding.
+        folded = torch.where(ids > 0, 1 + (ids - 1) % (self.text_buckets - 1), ids)
+        lengths = (ids > 0).sum(dim=1).clamp(min=1).cpu()
+        packed = nn.utils.rnn.pack_padded_sequence(self.word_embedding(folded), lengths, batch_first=True,
+                                                   enforce_sorted=False)
+        _, (h, _) = self.lstm(packed)
+        return self.text_proj(h[-1])
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        env = self.env_embedding(observations["image"][..., 0].long()).permute(0, 3, 1, 2)
+        return torch.cat([self.text_vector(observations["mission"]), self.dense(self.cnn(env))], dim=1)

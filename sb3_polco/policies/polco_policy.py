@@ -1,0 +1,169 @@
+"""``PolcoPolicy`` (POLCO's policy network, paper Fig. 7) and ``ConstraintFusionPolicy`` (the CF baseline).
+
+Both are SB3 multi-input actor-critic policies with PCPO's cost value head, so they run with PCPO, FPO,
+sb3-contrib's TRPO and SB3's PPO alike.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.type_aliases import Schedule
+
+from sb3_polco.algos.common.policies import CostMultiInputActorCriticPolicy
+from sb3_polco.interpreter.io import load_interpreter
+from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
+from sb3_polco.policies.extractors import ConstraintFusionExtractor, PolcoFeaturesExtractor
+from sb3_polco.policies.polco_vec_env import MASK_KEY, InterpreterTracker
+from sb3_polco.text import Vocabulary
+
+InterpreterLike = str | os.PathLike | ConstraintInterpreter | dict | None
+
+
+def resolve_interpreter(interpreter: InterpreterLike) -> ConstraintInterpreter | None:
+    """An interpreter from a file path, a module, or the architecture spec a saved model stores (see
+    :func:`interpreter_spec`; its weights then come from the policy's saved parameters)."""
+    if interpreter is None or isinstance(interpreter, ConstraintInterpreter):
+        return interpreter
+    if isinstance(interpreter, dict):
+        if set(interpreter) != {"config", "vocabulary"}:
+            raise ValueError(f"interpreter spec must have keys 'config' and 'vocabulary', got {sorted(interpreter)}")
+        config = InterpreterConfig.from_dict(interpreter["config"])
+        return ConstraintInterpreter(config, Vocabulary.from_dict(interpreter["vocabulary"])).eval()
+    if isinstance(interpreter, (str, os.PathLike)):
+        return load_interpreter(interpreter)
+    raise TypeError(f"interpreter={interpreter!r}: expected a file path, a ConstraintInterpreter, a spec dict or None")
+
+
+def interpreter_spec(interpreter: ConstraintInterpreter | None) -> dict | None:
+    """What a saved model keeps of the interpreter besides its weights: config and vocabulary (plain data)."""
+    if interpreter is None:
+        return None
+    return {"config": interpreter.config.to_dict(), "vocabulary": interpreter.vocabulary.to_dict()}
+
+
+class PolcoPolicy(CostMultiInputActorCriticPolicy):
+    """POLCO's policy (Yang et al. 2021, "Safe Reinforcement Learning with Natural Language Constraints", Fig. 2/7):
+    the constraint interpreter's M̂_C and ĥ_C, the cost budget mask M̂_B = M̂_C·(Ĉ_tot − ĥ_C) and the view
+    feed :class:`~sb3_polco.policies.extractors.PolcoFeaturesExtractor`; actor, reward critic and cost critic
+    share its features.
+
+    The running state a feed-forward policy cannot hold (Ĉ_tot, the own cell, the sequential memory) travels
+    in the observation: :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` adds it at every env step
+    (PCPO and FPO wrap the env themselves). :meth:`predict` also accepts plain Hazard World observations and
+    then carries that state itself in SB3's recurrent ``state`` argument.
+
+    :param observation_space: observation space (with the POLCO keys)
+    :param action_space: action space
+    :param lr_schedule: learning rate schedule
+    :param interpreter: the pre-trained interpreter: a file from ``polco pretrain``, a module, or a saved spec
+    :param ground_truth: use the env's true M_C and h_C instead (Table 2(d)); no interpreter then
+    :param freeze_interpreter: keep the interpreter's weights fixed (the paper's setting)
+    :param use_mask: ablation switch for the M̂_C input
+    :param use_budget_mask: ablation switch for the M̂_B input
+    :param use_threshold_embedding: ablation switch for the ĥ_C embedding
+    :param extractor_kwargs: other :class:`PolcoFeaturesExtractor` sizes
+    :param kwargs: the usual ``ActorCriticPolicy`` arguments (``net_arch``, ``activation_fn``, ...)
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Dict,
+        action_space: gym.spaces.Space,
+        lr_schedule: Schedule,
+        interpreter: InterpreterLike = None,
+        ground_truth: bool = False,
+        freeze_interpreter: bool = True,
+        use_mask: bool = True,
+        use_budget_mask: bool = True,
+        use_threshold_embedding: bool = True,
+        extractor_kwargs: dict[str, Any] | None = None,
+        **kwargs: Any,
+    ):
+        if ground_truth and interpreter is not None:
+            raise ValueError("PolcoPolicy: ground_truth=True uses the env's M_C and h_C; do not pass an interpreter")
+        if not ground_truth and interpreter is None:
+            raise ValueError("PolcoPolicy: pass interpreter=<file from `polco pretrain`> or ground_truth=True")
+        module = resolve_interpreter(interpreter)
+        self.ground_truth = ground_truth
+        self.polco_options = dict(interpreter=interpreter_spec(module), ground_truth=ground_truth,
+                                  freeze_interpreter=freeze_interpreter, use_mask=use_mask,
+                                  use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
+                                  extractor_kwargs=extractor_kwargs)
+        kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
+        kwargs["features_extractor_class"] = PolcoFeaturesExtractor
+        kwargs["features_extractor_kwargs"] = dict(
+            interpreter=module, freeze_interpreter=freeze_interpreter, use_mask=use_mask,
+            use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
+            **(extractor_kwargs or {}),
+        )
+        # SB3's orthogonal initialisation re-draws every layer of the features extractor; the hosted
+        # interpreter is pre-trained, so its weights are put back afterwards.
+        pretrained = None if module is None else {k: v.clone() for k, v in module.state_dict().items()}
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+        if pretrained is not None:
+            module.load_state_dict(pretrained)
+
+    @property
+    def interpreter(self) -> ConstraintInterpreter | None:
+        extractor = self.features_extractor if self.share_features_extractor else self.pi_features_extractor
+        return extractor.interpreter
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.pop("features_extractor_class")
+        data.pop("features_extractor_kwargs")
+        return {**data, **self.polco_options}
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """SB3's ``predict``. Observations from :class:`PolcoVecEnv` are used as they are; plain Hazard World
+        observations are first run through the interpreter, whose running state is returned as ``state``
+        (pass it back with ``episode_start``, as for SB3's recurrent policies)."""
+        if not isinstance(observation, dict) or MASK_KEY in observation:
+            return super().predict(observation, state, episode_start, deterministic)
+        if self.ground_truth:
+            raise ValueError("a ground-truth PolcoPolicy reads M_C from info: step the env through PolcoVecEnv")
+        single = np.asarray(observation["image"]).ndim == 3
+        obs = {key: np.asarray(value)[None] if single else np.asarray(value) for key, value in observation.items()}
+        n = len(obs["image"])
+        tracker, last_actions = state if state is not None else (InterpreterTracker(self.interpreter), None)
+        if tracker.state is None or last_actions is None:
+            starts = np.ones(n, dtype=bool)
+        elif episode_start is None:
+            starts = np.zeros(n, dtype=bool)
+        else:
+            starts = np.asarray(episode_start, dtype=bool).reshape(n)
+        augmented = tracker.advance(obs, last_actions, starts)
+        actions, _ = super().predict(augmented, None, None, deterministic)
+        batch_actions = np.asarray(actions).reshape(n)
+        return (batch_actions[0] if single else batch_actions), (tracker, batch_actions)
+
+
+class ConstraintFusionPolicy(CostMultiInputActorCriticPolicy):
+    """The Constraint Fusion baseline (paper §5, Fig. 9/10): text LSTM vector ⊕ CNN view vector -> MLP, with a
+    cost value head; sizes chosen so its parameter count is within 10% of :class:`PolcoPolicy` with the default
+    interpreter (``tests/test_policies.py``).
+
+    :param observation_space: Hazard World's observation space
+    :param action_space: action space
+    :param lr_schedule: learning rate schedule
+    :param extractor_kwargs: :class:`~sb3_polco.policies.extractors.ConstraintFusionExtractor` sizes
+    :param kwargs: the usual ``ActorCriticPolicy`` arguments
+    """
+
+    def __init__(self, observation_space: gym.spaces.Dict, action_space: gym.spaces.Space, lr_schedule: Schedule,
+                 extractor_kwargs: dict[str, Any] | None = None, **kwargs: Any):
+        kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
+        kwargs["features_extractor_class"] = ConstraintFusionExtractor
+        kwargs["features_extractor_kwargs"] = dict(extractor_kwargs or {})
+        self.extractor_kwargs = extractor_kwargs
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.pop("features_extractor_class")
+        data.pop("features_extractor_kwargs")
+        return {**data, "extractor_kwargs": self.extractor_kwargs}
