@@ -35,7 +35,7 @@ def test_polco_vec_env_observation(kind):
     assert (obs[COST_TOTAL_KEY] == 0).all()
     rng = np.random.default_rng(0)
     for _ in range(205):
-        obs, _, dones, infos = env.step(rng.integers(4, size=3))
+        obs, _, _, infos = env.step(rng.integers(4, size=3))
         assert {"estimated_cost", "estimated_cost_limit", "cost"} <= set(infos[0])
     # The terminal observation carries the POLCO keys too (SB3 bootstraps the value of truncated episodes on it).
     assert all(MASK_KEY in info["terminal_observation"] for info in infos if "terminal_observation" in info)
@@ -68,7 +68,7 @@ def test_ground_truth_cost_total_and_budget_mask_equal_the_truth(kind):
     # M̂_B in ground-truth mode = M_C * (violations - h_C).
     policy = PPO(PolcoPolicy, env, n_steps=8, batch_size=8, policy_kwargs=dict(ground_truth=True)).policy
     tensors, _ = policy.obs_to_tensor(obs)
-    mask, budget, limit = policy.features_extractor.masks(tensors)
+    _, budget, _ = policy.features_extractor.masks(tensors)
     expected = obs[MASK_KEY] * (obs[COST_TOTAL_KEY] - obs[COST_LIMIT_KEY])[:, :, None]
     assert np.allclose(budget.numpy(), np.clip(expected, -10, 10))
 

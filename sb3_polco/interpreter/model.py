@@ -51,6 +51,7 @@ class InterpreterConfig:
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
     :param threshold_dim: hidden size of the threshold module's dense layers
+    :param max_budget: largest h_C the threshold module can output
     :param mission_length: token slots of the mission observation
     :param n_buckets: hash buckets of the env's tokenizer
     """
@@ -66,6 +67,7 @@ class InterpreterConfig:
     memory_dim: int = 16
     summary_dim: int = 16
     threshold_dim: int = 32
+    max_budget: int = 5
     mission_length: int = MISSION_LENGTH
     n_buckets: int = N_BUCKETS
 
@@ -178,7 +180,7 @@ class ConstraintInterpreter(nn.Module):
             self.mask_module = SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
         else:
             self.mask_module = MaskModule(**mask_args)
-        self.threshold_module = ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim)
+        self.threshold_module = ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)
         # Rebuilt from the vocabulary on load (not in the state dict): hashed mission id -> dense id.
         table = torch.from_numpy(vocabulary.bucket_lookup_table(c.n_buckets))
         self.register_buffer("bucket_table", table, persistent=False)

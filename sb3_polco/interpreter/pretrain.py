@@ -48,6 +48,8 @@ class PretrainSettings:
     :param lr: Adam learning rate (cosine decay to 0 over training)
     :param val_fraction: fraction of each key's texts held out for validation
     :param val_trajectories: fraction of the trajectories played with the held-out texts
+    :param word_dropout: probability that a training token is replaced by ``UNK`` (regularises the text
+        encoders on a few hundred texts; cross-validated on the budgetary train split)
     :param seed: seed of everything
     :param threads: torch CPU threads (``None``: min(4, cores))
     :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
@@ -65,6 +67,7 @@ class PretrainSettings:
     lr: float = 3e-3
     val_fraction: float = 0.1
     val_trajectories: float = 0.1
+    word_dropout: float = 0.1
     seed: int = 0
     threads: int | None = None
     config: InterpreterConfig | None = None
@@ -83,7 +86,16 @@ def _batches(n: int, batch: int, rng: np.random.Generator):
         yield order[start : start + batch]
 
 
-def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajectory: int):
+def _dense_ids(model, missions, word_dropout: float) -> torch.Tensor:
+    """Dense ids of a batch of missions, each token replaced by UNK with probability ``word_dropout``."""
+    ids = model.dense_ids(missions)
+    if word_dropout > 0 and model.training:
+        drop = (torch.rand(ids.shape) < word_dropout) & (ids != Vocabulary.PAD)
+        ids = ids.masked_fill(drop, Vocabulary.UNK)
+    return ids
+
+
+def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajectory: int, word_dropout: float):
     """BCE over the cells of ``steps_per_trajectory`` random valid observations of each trajectory."""
     n_steps = data.rollout_length
     # Draw among valid observations: invalid ones sit at the end of a trajectory, so a draw below the
@@ -94,13 +106,14 @@ def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajector
     r = np.repeat(rows, steps_per_trajectory)
     types = torch.from_numpy(data.types[r, t.ravel()])
     target = torch.from_numpy(data.masks[r, t.ravel()]).float()
-    ids = model.dense_ids(data.missions[rows])
+    ids = _dense_ids(model, data.missions[rows], word_dropout)
     text = model.text_features(ids).repeat_interleave(steps_per_trajectory, 0)
     logits = model.mask_logits(types, text)
     return F.binary_cross_entropy_with_logits(logits, target), ids
 
 
-def _sequential_step(model, data: RolloutData, rows, chunk_length: int, optimizer, threshold_loss_fn, clip: float):
+def _sequential_step(model, data: RolloutData, rows, chunk_length: int, optimizer, threshold_loss_fn, clip: float,
+                     word_dropout: float):
     """One truncated-BPTT pass over whole trajectories; returns the mean BCE and MSE."""
     types = torch.from_numpy(data.types[rows]).transpose(0, 1)  # (T, B, 7, 7)
     target = torch.from_numpy(data.masks[rows]).transpose(0, 1).float()
@@ -108,7 +121,7 @@ def _sequential_step(model, data: RolloutData, rows, chunk_length: int, optimize
     hidden, bce_sum, mse_sum, n_chunks = None, 0.0, 0.0, 0
     for start in range(0, types.shape[0], chunk_length):
         sl = slice(start, start + chunk_length)
-        ids = model.dense_ids(data.missions[rows])
+        ids = _dense_ids(model, data.missions[rows], word_dropout)
         logits, hidden = model.mask_logits(types[sl], model.text_features(ids), hidden)
         w = weight[sl][..., None, None].expand_as(logits)
         bce = (F.binary_cross_entropy_with_logits(logits, target[sl], reduction="none") * w).sum() / w.sum().clamp(min=1)
@@ -135,6 +148,10 @@ def validation_metrics(model: ConstraintInterpreter, data: RolloutData) -> dict:
     metrics["bce"] = float(-np.mean(np.where(m, np.log(p), np.log1p(-p))))
     metrics["loss"] = metrics["bce"] + metrics["mse"]
     return metrics
+
+
+def _copy(module: torch.nn.Module) -> dict:
+    return {k: v.detach().clone() for k, v in module.state_dict().items()}
 
 
 def _shuffled(data: RolloutData, rng: np.random.Generator) -> RolloutData:
@@ -211,7 +228,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         optimizer, lambda u: 0.5 * (1 + math.cos(math.pi * min(u, total_updates) / total_updates)))
     cost_limits = torch.from_numpy(data.cost_limits)
 
-    history, best, best_state = [], None, None
+    history, best_mask, best_threshold, mask_state, threshold_state = [], None, None, None, None
     bar = tqdm(total=s.epochs * n_batches, desc=f"pretrain {kind}", disable=not progress)
     for epoch in range(s.epochs):
         model.train()
@@ -221,11 +238,12 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
                 return F.mse_loss(model.threshold(ids), cost_limits[rows])
 
             if model.sequential:
-                bce, mse, _ = _sequential_step(model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0)
+                bce, mse, _ = _sequential_step(model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0,
+                                             s.word_dropout)
                 for _ in range(chunks):
                     scheduler.step()
             else:
-                bce_t, ids = _nonsequential_loss(model, data, rows, rng, s.steps_per_trajectory)
+                bce_t, ids = _nonsequential_loss(model, data, rows, rng, s.steps_per_trajectory, s.word_dropout)
                 mse_t = threshold_loss(ids)
                 optimizer.zero_grad(set_to_none=True)
                 (bce_t + mse_t).backward()
@@ -241,13 +259,18 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         if val is not None:
             metrics = validation_metrics(model, val)
             row.update({f"val_{k}": metrics[k] for k in ("acc", "auc", "mse", "bce", "loss")})
-            if best is None or metrics["loss"] < best["val_loss"]:
-                best, best_state = row, {k: v.detach().clone() for k, v in model.state_dict().items()}
+            # The two modules share no weights: keep the best epoch of each (mask by BCE, threshold by MSE).
+            if best_mask is None or metrics["bce"] < best_mask["val_bce"]:
+                best_mask, mask_state = row, _copy(model.mask_module)
+            if best_threshold is None or metrics["mse"] < best_threshold["val_mse"]:
+                best_threshold, threshold_state = row, _copy(model.threshold_module)
         history.append(row)
         log("  " + ", ".join(f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()))
     bar.close()
-    if best_state is not None:
-        model.load_state_dict(best_state)
+    if mask_state is not None:
+        model.mask_module.load_state_dict(mask_state)
+        model.threshold_module.load_state_dict(threshold_state)
+        best_metrics = validation_metrics(model, val)
     model.eval()
     report = {
         "kind": kind,
@@ -257,8 +280,8 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         "n_val_texts": len(val_source) if val_source else 0,
         "vocabulary_size": len(vocabulary),
         "n_parameters": sum(p.numel() for p in model.parameters()),
-        "best_epoch": best["epoch"] if best else s.epochs,
-        "validation": {k[4:]: v for k, v in (best or {}).items() if k.startswith("val_")},
+        "best_epoch": {"mask": best_mask["epoch"], "threshold": best_threshold["epoch"]} if val else None,
+        "validation": {k: best_metrics[k] for k in ("acc", "auc", "mse", "bce", "n_maps")} if val else {},
         "history": history,
         "data_time_s": round(t_data, 1),
         "total_time_s": round(time.perf_counter() - t0, 1),
