@@ -1,12 +1,31 @@
 """sb3_polco: safe reinforcement learning with natural-language constraints for Stable-Baselines3.
 
-Importing the package registers the Hazard World environments with gymnasium.
+Importing the package registers the Hazard World environments with gymnasium and the policy names
+``"PolcoPolicy"`` and ``"CFPolicy"`` with PCPO, FPO and TRPO.
 """
 
+from sb3_polco.algos import FPO, PCPO, TRPO, CostLoggerCallback, policy_aliases
+from sb3_polco.envs import HazardWorldEnv, HazardWorldVecEnv, LavawallEnv
 from sb3_polco.envs.registration import register_envs
+from sb3_polco.policies import CFPolicy, ConstraintFusionPolicy, PolcoPolicy, PolcoVecEnv
 
 __version__ = "0.1.0"
 
 register_envs()
+policy_aliases.setdefault("PolcoPolicy", PolcoPolicy)
+policy_aliases.setdefault("CFPolicy", ConstraintFusionPolicy)
 
-__all__ = ["__version__"]
+__all__ = [
+    "FPO",
+    "PCPO",
+    "TRPO",
+    "CFPolicy",
+    "ConstraintFusionPolicy",
+    "CostLoggerCallback",
+    "HazardWorldEnv",
+    "HazardWorldVecEnv",
+    "LavawallEnv",
+    "PolcoPolicy",
+    "PolcoVecEnv",
+    "__version__",
+]

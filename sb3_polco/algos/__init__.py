@@ -5,10 +5,12 @@ from sb3_polco.algos.common.wrappers import CostInfoWrapper
 from sb3_polco.algos.fpo import FPO
 from sb3_polco.algos.pcpo import PCPO
 from sb3_polco.algos.pcpo.policies import CostActorCriticPolicy, CostMultiInputActorCriticPolicy, policy_aliases
+from sb3_polco.algos.trpo import TRPO
 
 __all__ = [
     "FPO",
     "PCPO",
+    "TRPO",
     "CostActorCriticPolicy",
     "CostInfoWrapper",
     "CostLoggerCallback",

@@ -22,7 +22,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         batch_trajectories=args.batch_trajectories, lr=args.lr, seed=args.seed, threads=args.threads,
     )
     for name in ("trajectories", "rollout_length", "epochs", "batch_trajectories"):
-        if getattr(settings, name) < 1:
+        if getattr(settings, name) is not None and getattr(settings, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(settings, name)}")
     quiet = args.json
     model, report = pretrain(settings, data_dir=args.data_dir, text_source=args.text_source,
@@ -34,7 +34,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     else:
         v = report["validation"]
         val = (f"validation (held-out texts): acc {v['acc']:.4f}, auc {v['auc']:.4f}, mse {v['mse']:.4f} "
-               f"(epoch {report['best_epoch']})") if v else "no validation part"
+               f"(epochs kept: {report['best_epoch']})") if v else "no validation part"
         print(f"saved {args.kind} interpreter to {path} ({report['total_time_s']:.0f}s, {report['threads']} threads)\n{val}")
     return 0
 

@@ -46,12 +46,13 @@ class MaskModule(nn.Module):
     :param kernel_size: convolution kernel (3 lets relational distances reach over the view; 1 is enough
         when the mask is a function of the cell's own type)
     :param head_dim: hidden size of the per-cell dense head
+    :param pooling: how the text encoder pools the LSTM outputs ("max" or "last")
     """
 
     def __init__(self, vocab_size: int, embed_dim: int, text_hidden: int, text_dim: int, obs_dim: int,
-                 conv_channels: Sequence[int], kernel_size: int, head_dim: int) -> None:
+                 conv_channels: Sequence[int], kernel_size: int, head_dim: int, pooling: str = "max") -> None:
         super().__init__()
-        self.text = TextEncoder(vocab_size, embed_dim, text_hidden)
+        self.text = TextEncoder(vocab_size, embed_dim, text_hidden, pooling)
         self.text_proj = nn.Linear(text_hidden, text_dim)
         self.obs_embedding = nn.Embedding(MAX_OBJECT_ID + 1, obs_dim)
         self.convs = _conv_stack(obs_dim + text_dim, conv_channels, kernel_size)

@@ -48,6 +48,7 @@ class InterpreterConfig:
     :param conv_channels: channels of the mask module's convolutions
     :param kernel_size: their kernel size
     :param head_dim: hidden size of the per-cell head
+    :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
     :param threshold_dim: hidden size of the threshold module's dense layers
@@ -64,6 +65,7 @@ class InterpreterConfig:
     conv_channels: list[int] = field(default_factory=lambda: [32, 32])
     kernel_size: int = 1
     head_dim: int = 32
+    text_pooling: str = "max"
     memory_dim: int = 16
     summary_dim: int = 16
     threshold_dim: int = 32
@@ -175,7 +177,7 @@ class ConstraintInterpreter(nn.Module):
         c = config
         mask_args = dict(vocab_size=len(vocabulary), embed_dim=c.embed_dim, text_hidden=c.text_hidden,
                          text_dim=c.text_dim, obs_dim=c.obs_dim, conv_channels=list(c.conv_channels),
-                         kernel_size=c.kernel_size, head_dim=c.head_dim)
+                         kernel_size=c.kernel_size, head_dim=c.head_dim, pooling=c.text_pooling)
         if self.sequential:
             self.mask_module = SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
         else:

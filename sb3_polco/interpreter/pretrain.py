@@ -34,6 +34,10 @@ from sb3_polco.interpreter.text_source import split_texts
 from sb3_polco.text import TextSource, Vocabulary, make_text_source
 
 
+#: default number of epochs per kind (chosen on the validation part and the 10-minute budget)
+DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 10, "sequential": 10}
+
+
 @dataclass
 class PretrainSettings:
     """Stage-1 budget and optimisation settings (the defaults are ``polco pretrain``'s).
@@ -41,7 +45,7 @@ class PretrainSettings:
     :param kind: constraint kind
     :param trajectories: random-policy trajectories in all (paper: 5,000), validation included
     :param rollout_length: observations per trajectory (paper: 200)
-    :param epochs: passes over the trajectories
+    :param epochs: passes over the trajectories (``None``: :data:`DEFAULT_EPOCHS` of the kind)
     :param batch_trajectories: trajectories per gradient step
     :param steps_per_trajectory: non-sequential kinds: observations drawn from each trajectory per step
     :param chunk_length: sequential: truncated-BPTT chunk length
@@ -60,7 +64,7 @@ class PretrainSettings:
     kind: str
     trajectories: int = 5000
     rollout_length: int = 200
-    epochs: int = 8
+    epochs: int | None = None
     batch_trajectories: int = 32
     steps_per_trajectory: int = 16
     chunk_length: int = 50
@@ -179,8 +183,8 @@ def pretrain(
     :return: ``(model in eval mode, report)``; the report has the settings, the vocabulary size, the
         validation metrics of the kept epoch, per-epoch history and timings
     """
-    s = settings
-    kind = check_kind(s.kind)
+    kind = check_kind(settings.kind)
+    s = settings if settings.epochs is not None else dataclasses.replace(settings, epochs=DEFAULT_EPOCHS[kind])
     if s.trajectories < 2 or s.epochs < 1 or s.rollout_length < 1:
         raise ValueError("pretrain: need trajectories >= 2, epochs >= 1 and rollout_length >= 1")
     log = log or (lambda *_: None)

@@ -157,11 +157,18 @@ class PolcoVecEnv(VecEnvWrapper):
     def interpreter(self) -> ConstraintInterpreter | None:
         return self.tracker.interpreter
 
+    def _reset_infos(self) -> list[dict]:
+        # SB3's VecEnvWrappers (VecMonitor, ...) do not pass reset infos on; read them from the innermost env.
+        env = self.venv
+        while isinstance(env, VecEnvWrapper):
+            env = env.venv
+        return env.reset_infos
+
     def reset(self):
         obs = self.venv.reset()
         starts = np.ones(self.num_envs, dtype=bool)
         if self.tracker.ground_truth:
-            return self.tracker.ground_truth_obs(obs, self.venv.reset_infos, starts, None)
+            return self.tracker.ground_truth_obs(obs, self._reset_infos(), starts, None)
         self.tracker.state = None
         return self.tracker.advance(obs, None, starts)
 
@@ -177,7 +184,8 @@ class PolcoVecEnv(VecEnvWrapper):
             estimated, limits = costs, np.array([info["cost_limit"] for info in infos], dtype=np.float64)
             terminal = self._ground_truth_terminal(obs, dones, infos, costs)
             # A finished env's new observation takes its M_C and h_C from the new episode's reset info.
-            fresh = [self.venv.reset_infos[i] if done else info for i, (done, info) in enumerate(zip(dones, infos))]
+            reset_infos = self._reset_infos()
+            fresh = [reset_infos[i] if done else info for i, (done, info) in enumerate(zip(dones, infos))]
             obs = tracker.ground_truth_obs(obs, fresh, dones, costs)
         else:
             estimated = tracker.estimated_costs(actions)

@@ -1,0 +1,82 @@
+"""Lets PCPO, FPO and TRPO take ``"PolcoPolicy"`` like any other policy: ``PCPO("PolcoPolicy", env).learn()``.
+
+POLCO's policy needs the interpreter's running state in its observations (see
+:mod:`sb3_polco.policies.polco_vec_env`). With a :class:`~sb3_polco.policies.PolcoPolicy`, the algorithm:
+
+- wraps the env in :class:`~sb3_polco.policies.PolcoVecEnv` (and in a ``VecMonitor`` first when nothing
+  records episode statistics), with the interpreter the policy hosts (one module, shared);
+- trains on the interpreter's estimated cost and ĥ_C (``info["estimated_cost"]``,
+  ``info["estimated_cost_limit"]``) unless other keys were given: the agent does not know C (SPEC §5);
+  the true cost is still logged as ``rollout/ep_cost_mean``;
+- keeps only the interpreter's architecture (config and vocabulary) in ``policy_kwargs``, so a saved zip
+  holds everything and ``load`` needs no interpreter file; ``load(path, env=raw_env)`` and ``set_env``
+  wrap a raw env again.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, is_vecenv_wrapped
+
+
+def _is_polco_policy(policy_class) -> bool:
+    from sb3_polco.policies.polco_policy import PolcoPolicy
+
+    return isinstance(policy_class, type) and issubclass(policy_class, PolcoPolicy)
+
+
+def wrap_for_polco(env: VecEnv, interpreter) -> VecEnv:
+    """``env`` as PolcoPolicy needs it (unchanged if it already is)."""
+    from sb3_polco.policies.polco_vec_env import PolcoVecEnv
+
+    if is_vecenv_wrapped(env, PolcoVecEnv):
+        return env
+    if not is_vecenv_wrapped(env, VecMonitor) and not any(env.env_is_wrapped(Monitor)):
+        env = VecMonitor(env)
+    return PolcoVecEnv(env, interpreter)
+
+
+class PolcoSupportMixin:
+    """Mixin for :class:`~sb3_polco.algos.common.cost_trpo.CostTRPO` (before the SB3 base in the MRO)."""
+
+    policy_class: type
+    policy_kwargs: dict[str, Any]
+    env: VecEnv | None
+
+    def _setup_model(self) -> None:
+        if not _is_polco_policy(self.policy_class):
+            super()._setup_model()
+            return
+        from sb3_polco.policies.polco_policy import interpreter_spec, resolve_interpreter
+
+        interpreter = resolve_interpreter(self.policy_kwargs.get("interpreter"))
+        if self.env is not None:
+            self.env = wrap_for_polco(self.env, interpreter)
+            self.observation_space = self.env.observation_space
+        if interpreter is not None:
+            # POLCO trains on what the interpreter estimates, not on the env's cost.
+            self.estimated_cost_info_key = self.estimated_cost_info_key or "estimated_cost"
+            self.estimated_cost_limit_info_key = self.estimated_cost_limit_info_key or "estimated_cost_limit"
+        self.policy_kwargs = {**self.policy_kwargs, "interpreter": interpreter}
+        super()._setup_model()
+        self.policy_kwargs = {**self.policy_kwargs, "interpreter": interpreter_spec(self.policy.interpreter)}
+
+    def set_env(self, env, force_reset: bool = True) -> None:
+        if _is_polco_policy(self.policy_class):
+            env = wrap_for_polco(self._wrap_env(env, self.verbose), self.policy.interpreter)
+        super().set_env(env, force_reset)
+
+    @classmethod
+    def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True,
+             **kwargs):
+        """SB3's ``load``; a raw env is wrapped for a PolcoPolicy (its observation space lacks the POLCO keys)."""
+        if env is not None:
+            env = cls._wrap_env(env, verbose=0)
+            kwargs["n_envs"] = env.num_envs  # sizes the rollout buffer, as SB3's load does for its env
+        model = super().load(path, env=None, device=device, custom_objects=custom_objects,
+                             print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        if env is not None:
+            model.set_env(env, force_reset=force_reset)
+        return model

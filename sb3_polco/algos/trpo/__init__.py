@@ -1,0 +1,3 @@
+from sb3_polco.algos.trpo.trpo import TRPO
+
+__all__ = ["TRPO"]

@@ -1,0 +1,169 @@
+"""The constraint interpreter: shapes, save/load, bad input, a short pre-training, the step API."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from sb3_polco.envs import HazardWorldVecEnv
+from sb3_polco.envs.constants import EMPTY, FORWARD, GRASS, LAVA, WATER
+from sb3_polco.interpreter import (
+    ConstraintInterpreter,
+    DictTextSource,
+    InterpreterFileError,
+    PretrainSettings,
+    default_config,
+    load_interpreter,
+    pretrain,
+    save_interpreter,
+)
+from sb3_polco.interpreter.dataset import collect_rollouts
+from sb3_polco.interpreter.evaluation import predict_rollouts
+from sb3_polco.interpreter.metrics import interpreter_metrics
+from sb3_polco.interpreter.text_source import use_text_source
+from sb3_polco.text import HashingTokenizer, SyntheticTextSource, Vocabulary
+
+KINDS = ("budgetary", "relational", "sequential", "lavawall")
+TEXTS = ["Do not touch the lava more than 3 times.", "Stay two squares away from water.", "After grass, avoid lava."]
+
+
+def _model(kind, texts=TEXTS):
+    torch.manual_seed(0)
+    return ConstraintInterpreter(default_config(kind), Vocabulary.build(texts)).eval()
+
+
+def _obs(n, rng):
+    images = np.zeros((n, 7, 7, 3), dtype=np.uint8)
+    images[..., 0] = rng.choice([EMPTY, LAVA, GRASS, WATER], size=(n, 7, 7))
+    mission = np.stack([HashingTokenizer().encode(TEXTS[i % len(TEXTS)]) for i in range(n)])
+    return {"image": images, "mission": mission}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_shapes_and_step_api(kind):
+    model = _model(kind)
+    rng = np.random.default_rng(0)
+    state = model.step(None, _obs(5, rng))
+    assert state.mask.shape == (5, 7, 7) and state.cost_limit.shape == (5,) and state.cost_total.shape == (5,)
+    assert torch.all((state.mask >= 0) & (state.mask <= 1)) and torch.all(state.cost_total == 0)
+    assert (state.hidden is not None) == (kind == "sequential")
+    state = model.step(state, _obs(5, rng), actions=np.full(5, FORWARD), episode_starts=np.zeros(5, bool))
+    assert state.budget_mask().shape == (5, 7, 7)
+    assert state.index(np.array([0, 2])).n_envs == 2
+    assert not state.mask.requires_grad
+    mask, h = model.predict(TEXTS[0], _obs(3, rng)["image"])
+    assert mask.shape == (3, 7, 7) and isinstance(h, float)
+
+
+def test_step_api_matches_sequence_forward():
+    """Stepping env by env (with memory) gives the masks of one pass over the whole sequence."""
+    model = _model("sequential")
+    data = collect_rollouts("sequential", SyntheticTextSource("sequential"), 4, 30, seed=0)
+    probs, cost_pred = predict_rollouts(model, data)
+    state = None
+    for t in range(30):
+        obs = {"image": np.repeat(data.types[:, t, :, :, None], 3, axis=3), "mission": data.missions}
+        # The recorded views already hold the own cell; the step API rebuilds it from memory.
+        obs["image"][:, 3, 6] = EMPTY
+        prev = None if t == 0 else data.actions[:, t - 1]
+        state = model.step(state, obs, actions=prev, episode_starts=np.full(4, t == 0))
+        np.testing.assert_allclose(state.mask.numpy(), probs[:, t], atol=1e-5)
+        np.testing.assert_array_equal(state.own_cell.numpy(), data.types[:, t, 3, 6])
+    np.testing.assert_allclose(state.cost_limit.numpy(), cost_pred, atol=1e-6)
+
+
+def test_save_load_round_trip(tmp_path):
+    model = _model("relational", texts=TEXTS + ["keep 3 cells from grass"])
+    path = save_interpreter(model, tmp_path / "sub" / "m.pt", info={"note": "x"})
+    assert sorted(p.name for p in path.parent.iterdir()) == ["m.pt"]  # no temp file left behind
+    payload = torch.load(path, weights_only=True)
+    assert payload["kind"] == "relational" and payload["vocabulary"]["tokens"] == model.vocabulary.to_dict()["tokens"]
+    loaded = load_interpreter(path, kind="relational")
+    obs = _obs(6, np.random.default_rng(2))
+    assert torch.equal(loaded.dense_ids(obs["mission"]), model.dense_ids(obs["mission"]))
+    assert torch.equal(loaded.bucket_table, model.bucket_table)
+    a, b = model.step(None, obs), loaded.step(None, obs)
+    assert torch.equal(a.mask, b.mask) and torch.equal(a.cost_limit, b.cost_limit)
+    assert loaded.info == {"note": "x"}
+
+
+def test_load_errors(tmp_path):
+    path = save_interpreter(_model("budgetary"), tmp_path / "b.pt")
+    with pytest.raises(InterpreterFileError, match=r"b\.pt.*budgetary.*sequential"):
+        load_interpreter(path, kind="sequential")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(InterpreterFileError, match=r"corrupt\.pt: not a readable"):
+        load_interpreter(corrupt)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    with pytest.raises(InterpreterFileError, match="not a constraint interpreter file"):
+        load_interpreter(other)
+    with pytest.raises(FileNotFoundError, match="missing.pt"):
+        load_interpreter(tmp_path / "missing.pt")
+    payload = torch.load(path, weights_only=True)
+    payload["state_dict"].pop(next(iter(payload["state_dict"])))
+    torch.save(payload, tmp_path / "bad.pt")
+    with pytest.raises(InterpreterFileError, match="inconsistent"):
+        load_interpreter(tmp_path / "bad.pt")
+
+
+def test_bad_text():
+    model = _model("budgetary")
+    with pytest.raises(ValueError, match="no words"):
+        model.encode_text("  ?! ")
+    with pytest.warns(UserWarning, match="no word known"):
+        ids = model.encode_text("zorblax quux")
+    assert ids[0, :2].tolist() == [Vocabulary.UNK, Vocabulary.UNK]
+    with pytest.warns(UserWarning, match="truncated"):
+        model.encode_text("lava " * 100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.encode_text("Three times lava, do not touch more")  # numbers as words are fine
+    assert torch.equal(model.encode_text("lava 3 times"), model.encode_text("lava three times"))
+    with pytest.raises(ValueError, match="mission ids"):
+        model.dense_ids(np.full((1, 64), 10**6))
+
+
+def test_dict_text_source(tmp_path):
+    with pytest.raises(ValueError, match="unknown budgetary constraint key 'lava9'"):
+        DictTextSource("budgetary", {"lava9": ["x"]})
+    source = DictTextSource("budgetary", {"lava1": ["Only touch lava once."], "water0": ["Never water."]})
+    env = HazardWorldVecEnv("budgetary", 4, seed=0, text_source="synthetic")
+    use_text_source(env, source)
+    env.reset()
+    assert {info["key"] for info in env.reset_infos} <= {"lava1", "water0"}
+    assert {info["mission"] for info in env.reset_infos} <= {"Only touch lava once.", "Never water."}
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"lava9": ["x"]}))
+    with pytest.raises(ValueError, match="bad.json"):
+        DictTextSource.from_file(bad, "budgetary")
+
+
+def _tiny_run(shuffle):
+    settings = PretrainSettings("budgetary", trajectories=220, rollout_length=30, epochs=3, batch_trajectories=16,
+                                steps_per_trajectory=8, seed=0, threads=1, shuffle_labels=shuffle)
+    model, report = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    test = collect_rollouts("budgetary", SyntheticTextSource("budgetary", "test"), 60, 30, seed=123)
+    probs, cost = predict_rollouts(model, test)
+    return interpreter_metrics(probs, test.masks, test.valid, cost, test.cost_limits), report
+
+
+def test_short_pretraining_learns_and_shuffled_labels_do_not():
+    real, report = _tiny_run(False)
+    shuffled, _ = _tiny_run(True)
+    chance_acc = 1 - real["positive_rate"]  # always predicting "allowed"
+    assert real["auc"] > 0.97 and real["acc"] > chance_acc + 0.05, real
+    assert shuffled["auc"] < 0.75 and shuffled["acc"] < real["acc"] - 0.05, shuffled
+    assert report["validation"]["auc"] > 0.95 and report["history"][-1]["epoch"] == 3
+
+
+def test_pretraining_is_deterministic():
+    settings = PretrainSettings("budgetary", trajectories=40, rollout_length=10, epochs=1, batch_trajectories=8,
+                                seed=4, threads=1)
+    a, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    b, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
+        assert torch.equal(x, y), name
