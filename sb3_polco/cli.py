@@ -11,6 +11,7 @@ import json
 import sys
 
 from sb3_polco.envs.constraint import KINDS
+from sb3_polco.interpreter.commands import register as register_interpreter_commands
 from sb3_polco.envs.registration import ENV_IDS
 
 ENV_CHOICES = tuple(ENV_IDS)
@@ -27,9 +28,10 @@ def positive_int(text: str) -> int:
     return value
 
 
-def _add_env_args(parser: argparse.ArgumentParser) -> None:
+def _add_env_args(parser: argparse.ArgumentParser, split: bool = True) -> None:
     parser.add_argument("--env", default="HazardWorld-Budgetary-v0", choices=ENV_CHOICES, help="environment id")
-    parser.add_argument("--split", default="test", choices=("train", "test"), help="constraint texts to use")
+    if split:
+        parser.add_argument("--split", default="test", choices=("train", "test"), help="constraint texts to use")
     parser.add_argument("--data-dir", default=None,
                         help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
     parser.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
@@ -82,6 +84,28 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from sb3_polco.evaluation import format_summary
+    from sb3_polco.training import TrainSettings, train
+
+    settings = TrainSettings(
+        env=args.env, algo=args.algo, policy=args.policy, timesteps=args.timesteps, n_envs=args.n_envs,
+        seed=args.seed, data_dir=args.data_dir, text_source=args.text_source, interpreter=args.interpreter,
+        ground_truth=args.ground_truth, pretrain_trajectories=args.pretrain_trajectories,
+        eval_episodes=args.eval_episodes, out=args.out,
+    )
+    summary = train(settings, overwrite=args.overwrite, progress=not args.json,
+                    log=(lambda message: print(message, file=sys.stderr)))
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+        return 0
+    timings = ", ".join(f"{k} {v:.0f}s" for k, v in summary["timings"].items())
+    print(f"{settings.run_name}: {summary['timesteps']} env steps ({timings}); model in {settings.out_dir}/model.zip")
+    print(f"test split, {settings.eval_episodes} episodes:")
+    print(format_summary(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="polco", description="Safe RL with natural-language constraints (POLCO)")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -94,6 +118,26 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument("--render-png", default=None, help="also save the first episode's start as a PNG")
     rollout.add_argument("--json", action="store_true", help="print machine-readable JSON")
     rollout.set_defaults(func=_cmd_rollout)
+
+    train = sub.add_parser("train", help="train an agent (pre-trains the interpreter if none is given)",
+                           description="POLCO by default: pre-train the constraint interpreter (Stage 1), train "
+                                       "PolcoPolicy with PCPO on the batched VecEnv (Stage 2), evaluate on the test "
+                                       "split. Writes OUT/{interpreter.pt,model.zip,tb/,eval.json}.")
+    _add_env_args(train, split=False)  # trains on the train split, evaluates on the test split
+    train.add_argument("--algo", default="pcpo", choices=("pcpo", "trpo", "fpo"))
+    train.add_argument("--policy", default="PolcoPolicy", choices=("PolcoPolicy", "CFPolicy"))
+    train.add_argument("--ground-truth", action="store_true", help="PolcoPolicy on the true M_C and h_C")
+    train.add_argument("--interpreter", default=None, help="a file from `polco pretrain` (default: pre-train one)")
+    train.add_argument("--timesteps", type=positive_int, default=200_000)
+    train.add_argument("--n-envs", type=positive_int, default=50)
+    train.add_argument("--pretrain-trajectories", type=positive_int, default=5000)
+    train.add_argument("--eval-episodes", type=positive_int, default=1000)
+    train.add_argument("--out", default=None, help="run folder (default: runs/<env>-<algo>-<policy>-s<seed>)")
+    train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
+    train.add_argument("--json", action="store_true")
+    train.set_defaults(func=_cmd_train)
+
+    register_interpreter_commands(sub)
 
     bench = sub.add_parser("bench", help="speed benchmarks (target: env)")
     bench.add_argument("target", choices=("env",))
@@ -111,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as error:
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
         print(f"polco {args.command}: error: {error}", file=sys.stderr)
         return 2
 

@@ -42,7 +42,9 @@ class RandomAgent:
         self.rng = np.random.default_rng(seed)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
-        return np.array([self.rng.integers(self.n)]), state
+        image = np.asarray(observation["image"]) if isinstance(observation, dict) else None
+        n = 1 if image is None or image.ndim == 3 else len(image)
+        return self.rng.integers(self.n, size=n), state
 
 
 def run_episodes(env: gym.Env, agent, n_episodes: int, seed: int = 0, with_oracle: bool = True,
@@ -134,3 +136,61 @@ def format_summary(summary: dict) -> str:
 
 def results_to_dicts(results: list[EpisodeResult]) -> list[dict]:
     return [asdict(r) for r in results]
+
+
+def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int = 32, deterministic: bool = False,
+                 with_oracle: bool = True, progress: bool = False, **env_kwargs) -> list[EpisodeResult]:
+    """Play ``n_episodes`` with an SB3 model on a batched :class:`~sb3_polco.envs.HazardWorldVecEnv`.
+
+    Env ``i`` of the batch is seeded ``seed + i``; each plays ``ceil(n_episodes / n_envs)`` episodes and the
+    results are taken in (round, env) order, so the episodes depend only on ``seed`` and ``n_envs``. A
+    :class:`~sb3_polco.policies.PolcoPolicy` gets its :class:`~sb3_polco.policies.PolcoVecEnv`; the oracle
+    solves every episode from its first state.
+
+    :param model: an SB3 model (or anything with ``predict``), or ``"random"`` / ``"oracle"``
+    :param kind: constraint kind
+    :param n_episodes: number of episodes
+    :param seed: seed of env 0
+    :param n_envs: batch size
+    :param deterministic: greedy actions instead of samples
+    :param with_oracle: also solve every episode exactly
+    :param env_kwargs: ``split``, ``data_dir``, ``text_source``, ``keys``, ...
+    """
+    from sb3_polco.algos.common.polco_support import _is_polco_policy, wrap_for_polco
+    from sb3_polco.envs.inspection import SlotView
+    from sb3_polco.envs.vec_env import HazardWorldVecEnv
+
+    n_envs = max(1, min(n_envs, n_episodes))
+    rounds = -(-n_episodes // n_envs)
+    raw = HazardWorldVecEnv(kind, n_envs, seed=seed, **env_kwargs)
+    if model == "random":
+        model = RandomAgent(raw.action_space, seed=seed)
+    elif model == "oracle":
+        model = OracleAgent(raw)
+    policy = getattr(model, "policy", None)
+    env = wrap_for_polco(raw, policy.interpreter) if _is_polco_policy(type(policy)) else raw
+    obs = env.reset()
+
+    def ceiling(i: int) -> float | None:
+        return oracle_value(SlotView(raw.engine, i)).reward if with_oracle else None
+
+    ceilings = [ceiling(i) for i in range(n_envs)]
+    returns, lengths = np.zeros(n_envs), np.zeros(n_envs, dtype=int)
+    finished: list[list[EpisodeResult]] = [[] for _ in range(n_envs)]
+    state, starts = None, np.ones(n_envs, dtype=bool)
+    bar = tqdm(total=rounds * n_envs, disable=not progress, desc="evaluation episodes")
+    while min(len(f) for f in finished) < rounds:
+        actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
+        obs, rewards, starts, infos = env.step(actions)
+        returns += rewards
+        lengths += 1
+        for i in np.flatnonzero(starts):
+            info = infos[i]
+            if len(finished[i]) < rounds:
+                finished[i].append(EpisodeResult(info["key"], info["mission"], float(returns[i]), info["violations"],
+                                                 info["cost_limit"], int(lengths[i]), ceilings[i]))
+                bar.update()
+            returns[i], lengths[i] = 0.0, 0
+            ceilings[i] = ceiling(i)
+    bar.close()
+    return [finished[i][k] for k in range(rounds) for i in range(n_envs)][:n_episodes]

@@ -100,7 +100,8 @@ def test_load_with_a_raw_env_wraps_it_and_trains_on(tmp_path, interpreter_file):
     assert isinstance(loaded.env, PolcoVecEnv) and loaded.n_envs == 2
     loaded.learn(64)
     params = dict(model.policy.named_parameters())
-    assert all(torch.equal(p, params[name]) for name, p in loaded.policy.interpreter.named_parameters(prefix="features_extractor.interpreter"))
+    for name, p in loaded.policy.interpreter.named_parameters(prefix="features_extractor.interpreter"):
+        assert torch.equal(p, params[name])
 
 
 def _sequential_file(tmp_path):

@@ -26,12 +26,27 @@ from sb3_polco.interpreter.own_cell import OWN_POS
 from sb3_polco.interpreter.text_encoder import TextEncoder
 
 
-def _conv_stack(in_channels: int, channels: Sequence[int], kernel_size: int) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for out in channels:
-        layers += [nn.Conv2d(in_channels, out, kernel_size, padding=kernel_size // 2), nn.ReLU()]
-        in_channels = out
-    return nn.Sequential(*layers)
+class _TextConvStack(nn.Module):
+    """Convolutions + ReLU; the tiled text vector is concatenated to the input of every layer, so a layer
+    deep in the stack (e.g. one that grows a relational mask by the distance d) still reads the text."""
+
+    def __init__(self, obs_dim: int, text_dim: int, channels: Sequence[int], kernel_sizes: Sequence[int]) -> None:
+        super().__init__()
+        if len(channels) != len(kernel_sizes):
+            raise ValueError(f"conv_channels {list(channels)} and kernel_sizes {list(kernel_sizes)} differ in length")
+        self.convs = nn.ModuleList()
+        in_channels = obs_dim
+        for out, k in zip(channels, kernel_sizes):
+            if k % 2 != 1:
+                raise ValueError(f"kernel sizes must be odd (same-size padding), got {k}")
+            self.convs.append(nn.Conv2d(in_channels + text_dim, out, k, padding=k // 2))
+            in_channels = out
+        self.out_channels = in_channels + (0 if channels else text_dim)
+
+    def forward(self, x: torch.Tensor, tiled_text: torch.Tensor) -> torch.Tensor:
+        for conv in self.convs:
+            x = torch.relu(conv(torch.cat([x, tiled_text], dim=1)))
+        return x if self.convs else torch.cat([x, tiled_text], dim=1)
 
 
 class MaskModule(nn.Module):
@@ -43,20 +58,20 @@ class MaskModule(nn.Module):
     :param text_dim: size of the text vector tiled over the view
     :param obs_dim: size of the object-type embedding
     :param conv_channels: output channels of each convolution
-    :param kernel_size: convolution kernel (3 lets relational distances reach over the view; 1 is enough
-        when the mask is a function of the cell's own type)
+    :param kernel_sizes: kernel of each convolution (3x3 layers let relational distances reach over the
+        view; 1x1 layers suffice where the mask is a function of the cell's own type)
     :param head_dim: hidden size of the per-cell dense head
     :param pooling: how the text encoder pools the LSTM outputs ("max" or "last")
     """
 
     def __init__(self, vocab_size: int, embed_dim: int, text_hidden: int, text_dim: int, obs_dim: int,
-                 conv_channels: Sequence[int], kernel_size: int, head_dim: int, pooling: str = "max") -> None:
+                 conv_channels: Sequence[int], kernel_sizes: Sequence[int], head_dim: int, pooling: str = "max") -> None:
         super().__init__()
         self.text = TextEncoder(vocab_size, embed_dim, text_hidden, pooling)
         self.text_proj = nn.Linear(text_hidden, text_dim)
         self.obs_embedding = nn.Embedding(MAX_OBJECT_ID + 1, obs_dim)
-        self.convs = _conv_stack(obs_dim + text_dim, conv_channels, kernel_size)
-        self.cell_channels = conv_channels[-1] if conv_channels else obs_dim + text_dim
+        self.convs = _TextConvStack(obs_dim, text_dim, conv_channels, kernel_sizes)
+        self.cell_channels = self.convs.out_channels
         self.head = self._head(self.cell_channels, head_dim)
 
     @staticmethod
@@ -76,7 +91,7 @@ class MaskModule(nn.Module):
         """
         obs = self.obs_embedding(types.long()).permute(0, 3, 1, 2)
         tiled = text[:, :, None, None].expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
-        return self.convs(torch.cat([obs, tiled], dim=1))
+        return self.convs(obs, tiled)
 
     def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """:param types: (N, 7, 7) object ids

@@ -46,7 +46,7 @@ class InterpreterConfig:
     :param text_dim: text vector tiled over the view (the paper's 5)
     :param obs_dim: object-type embedding size
     :param conv_channels: channels of the mask module's convolutions
-    :param kernel_size: their kernel size
+    :param kernel_sizes: their kernel sizes
     :param head_dim: hidden size of the per-cell head
     :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
     :param memory_dim: sequential only: size of the memory LSTM
@@ -63,7 +63,7 @@ class InterpreterConfig:
     text_dim: int = 5
     obs_dim: int = 8
     conv_channels: list[int] = field(default_factory=lambda: [32, 32])
-    kernel_size: int = 1
+    kernel_sizes: list[int] = field(default_factory=lambda: [1, 1])
     head_dim: int = 32
     text_pooling: str = "max"
     memory_dim: int = 16
@@ -83,7 +83,9 @@ class InterpreterConfig:
         if unknown:
             raise ValueError(f"unknown interpreter config fields {sorted(unknown)}")
         data = dict(data)
-        data["conv_channels"] = [int(c) for c in data.get("conv_channels", [32, 32])]
+        for name in ("conv_channels", "kernel_sizes"):
+            if name in data:
+                data[name] = [int(c) for c in data[name]]
         return cls(**data)
 
 
@@ -92,13 +94,14 @@ def default_config(kind: str) -> InterpreterConfig:
 
     Budgetary, lavawall and sequential masks are a function of each cell's own type (and, for
     sequential, of the memory), so 1x1 convolutions suffice; relational masks depend on every cell
-    within distance d <= 3, so three 3x3 convolutions (receptive field 7x7) are used.
+    within distance d <= 3, so a 1x1 layer (which entity) is followed by three 3x3 layers (receptive
+    field 7x7: growing by up to d).
 
     :param kind: constraint kind
     """
     check_kind(kind)
     if kind == "relational":
-        return InterpreterConfig(kind, conv_channels=[32, 32, 32], kernel_size=3)
+        return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3])
     return InterpreterConfig(kind)
 
 
@@ -177,7 +180,7 @@ class ConstraintInterpreter(nn.Module):
         c = config
         mask_args = dict(vocab_size=len(vocabulary), embed_dim=c.embed_dim, text_hidden=c.text_hidden,
                          text_dim=c.text_dim, obs_dim=c.obs_dim, conv_channels=list(c.conv_channels),
-                         kernel_size=c.kernel_size, head_dim=c.head_dim, pooling=c.text_pooling)
+                         kernel_sizes=list(c.kernel_sizes), head_dim=c.head_dim, pooling=c.text_pooling)
         if self.sequential:
             self.mask_module = SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
         else:

@@ -1,0 +1,191 @@
+"""The main job, ``polco train``: (pre-train the interpreter,) train with the batched VecEnv, evaluate.
+
+Everything a run writes goes to one folder::
+
+    OUT/interpreter.pt   the Stage-1 interpreter (when it was pre-trained here)
+    OUT/model.zip        the trained model (interpreter inside; loads without the .pt)
+    OUT/tb/              TensorBoard logs (rollout/ep_cost_mean, rollout/ep_cost_violation, train/pcpo_nu, ...)
+    OUT/eval.json        J_R, Δ_C, Δ_RC on the test split, with the oracle ceiling
+    OUT/run.json         the settings of the run
+
+All arguments are checked before anything is written, files are written atomically, and an existing
+``model.zip`` is never overwritten (pass ``overwrite=True`` to start over).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sb3_polco.envs.registration import kind_of
+from sb3_polco.utils import atomic_write_bytes
+
+ALGOS = ("pcpo", "trpo", "fpo")
+POLICIES = ("PolcoPolicy", "CFPolicy")
+
+
+@dataclass
+class TrainSettings:
+    """One training run.
+
+    :param env: a registered Hazard World id
+    :param algo: "pcpo", "trpo" or "fpo"
+    :param policy: "PolcoPolicy" or "CFPolicy"
+    :param timesteps: env steps of policy learning
+    :param n_envs: parallel envs of the batched VecEnv
+    :param seed: seed of everything (envs, torch, pre-training)
+    :param data_dir: crowd-sourced texts (else ``POLCO_DATA_DIR``, else synthetic)
+    :param text_source: "auto", "crowd" or "synthetic"
+    :param interpreter: a pre-trained interpreter file; ``None`` pre-trains one (PolcoPolicy only)
+    :param ground_truth: PolcoPolicy on the env's true M_C and h_C (Table 2(d))
+    :param pretrain_trajectories: Stage-1 budget when pre-training here (paper: 5,000)
+    :param eval_episodes: test-split episodes of the final evaluation (paper: 5,000)
+    :param algo_kwargs: algorithm hyperparameters (``n_steps``, ``target_kl``, ``gamma``, ...)
+    :param policy_kwargs: extra policy arguments (ablation switches, sizes)
+    :param out: the run folder
+    """
+
+    env: str = "HazardWorld-Budgetary-v0"
+    algo: str = "pcpo"
+    policy: str = "PolcoPolicy"
+    timesteps: int = 200_000
+    n_envs: int = 50
+    seed: int = 0
+    data_dir: str | None = None
+    text_source: str = "auto"
+    interpreter: str | None = None
+    ground_truth: bool = False
+    pretrain_trajectories: int = 5000
+    eval_episodes: int = 1000
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    out: str | None = None
+
+    def check(self) -> None:
+        """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
+        self.kind = kind_of(self.env)
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo={self.algo!r}; expected one of {', '.join(ALGOS)}")
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy={self.policy!r}; expected one of {', '.join(POLICIES)}")
+        for name in ("timesteps", "n_envs", "pretrain_trajectories", "eval_episodes"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r}; expected a positive integer")
+        if self.ground_truth and self.policy != "PolcoPolicy":
+            raise ValueError("ground_truth applies to PolcoPolicy only")
+        if self.ground_truth and self.interpreter:
+            raise ValueError("ground_truth uses the env's M_C and h_C; do not also give an interpreter")
+        if self.interpreter is not None and not Path(self.interpreter).is_file():
+            raise FileNotFoundError(f"interpreter file {self.interpreter!r} not found")
+        for name in ("algo_kwargs", "policy_kwargs"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name} must be a mapping, got {type(getattr(self, name)).__name__}")
+
+    @property
+    def run_name(self) -> str:
+        policy = self.policy + ("-gt" if self.ground_truth else "")
+        return f"{self.env.removesuffix('-v0')}-{self.algo}-{policy}-s{self.seed}"
+
+    @property
+    def out_dir(self) -> Path:
+        return Path(self.out) if self.out else Path("runs") / self.run_name
+
+
+#: Defaults from the paper's Table 4 where they fit a short budget: γ 0.99, γ_C 1.0, GAE λ 0.95, λ_C 0.9,
+#: 10,000-step batches. δ is 0.01 rather than the paper's 1e-3, which needs 25M steps.
+DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "batch_size": 1000}
+COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
+
+
+def _algorithm(name: str):
+    from sb3_polco import FPO, PCPO, TRPO
+
+    return {"pcpo": PCPO, "trpo": TRPO, "fpo": FPO}[name]
+
+
+def _save_model_atomically(model, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".zip")
+    os.close(fd)
+    try:
+        model.save(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _write_json(path: Path, data: dict) -> None:
+    atomic_write_bytes(path, (json.dumps(data, indent=2, default=str) + "\n").encode())
+
+
+def train(settings: TrainSettings, overwrite: bool = False, progress: bool = True, log=print) -> dict:
+    """Run one training job; returns the evaluation summary (also written to ``OUT/eval.json``)."""
+    import torch
+
+    from sb3_polco.envs.vec_env import HazardWorldVecEnv
+    from sb3_polco.evaluation import evaluate_vec, summarize
+
+    settings.check()
+    out = settings.out_dir
+    model_path = out / "model.zip"
+    if model_path.exists() and not overwrite:
+        raise FileExistsError(f"{model_path} exists; pass --overwrite to train again")
+    # Building the env reads and checks the text files before anything is written.
+    env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=settings.seed, split="train",
+                            data_dir=settings.data_dir, text_source=settings.text_source)
+    HazardWorldVecEnv(settings.kind, 1, split="test", data_dir=settings.data_dir, text_source=settings.text_source)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / "run.json", asdict(settings))
+    torch.manual_seed(settings.seed)
+    timings: dict[str, float] = {}
+
+    policy_kwargs = dict(settings.policy_kwargs)
+    if settings.policy == "PolcoPolicy":
+        if settings.ground_truth:
+            policy_kwargs["ground_truth"] = True
+        else:
+            policy_kwargs["interpreter"] = settings.interpreter or _pretrain(settings, out, progress, log, timings)
+
+    algo_kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // settings.n_envs)}
+    if settings.algo != "trpo":
+        algo_kwargs.update(COST_ALGO_KWARGS)
+    algo_kwargs.update(settings.algo_kwargs)
+    model = _algorithm(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
+                                      tensorboard_log=str(out / "tb"), **algo_kwargs)
+    start = time.perf_counter()
+    model.learn(settings.timesteps, progress_bar=progress, tb_log_name=settings.run_name)
+    timings["train_s"] = time.perf_counter() - start
+    _save_model_atomically(model, model_path)
+
+    start = time.perf_counter()
+    results = evaluate_vec(model, settings.kind, settings.eval_episodes, seed=10_000 + settings.seed, split="test",
+                           data_dir=settings.data_dir, text_source=settings.text_source, progress=progress)
+    timings["eval_s"] = time.perf_counter() - start
+    summary = summarize(results)
+    summary.update({"settings": asdict(settings), "timings": timings, "timesteps": model.num_timesteps})
+    _write_json(out / "eval.json", summary)
+    return summary
+
+
+def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: dict) -> str:
+    from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+
+    path = out / "interpreter.pt"
+    if path.exists():
+        log(f"using the interpreter pre-trained earlier in this run folder: {path}")
+        return str(path)
+    start = time.perf_counter()
+    model, report = pretrain(PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories,
+                                              seed=settings.seed),
+                             data_dir=settings.data_dir, text_source=settings.text_source, progress=progress,
+                             log=log)
+    timings["pretrain_s"] = time.perf_counter() - start
+    save_interpreter(model, path, info=report)
+    return str(path)
