@@ -11,8 +11,8 @@ import json
 import sys
 
 from sb3_polco.envs.constraint import KINDS
-from sb3_polco.interpreter.commands import register as register_interpreter_commands
 from sb3_polco.envs.registration import ENV_IDS
+from sb3_polco.interpreter.commands import register as register_interpreter_commands
 
 ENV_CHOICES = tuple(ENV_IDS)
 

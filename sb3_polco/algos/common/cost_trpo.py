@@ -19,9 +19,9 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from sb3_polco.algos.common.polco_support import PolcoSupportMixin
 from sb3_polco.algos.common.buffers import CostBufferMixin, CostRolloutBuffer, DictCostRolloutBuffer
 from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs, read_info_values
+from sb3_polco.algos.common.polco_support import PolcoSupportMixin
 from sb3_polco.algos.common.policies import policy_aliases
 
 
