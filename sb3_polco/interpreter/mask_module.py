@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from sb3_polco.envs.constants import MAX_OBJECT_ID, VIEW_SIZE
@@ -28,10 +29,16 @@ from sb3_polco.interpreter.text_encoder import TextEncoder
 
 class _TextConvStack(nn.Module):
     """Convolutions + ReLU; the tiled text vector is concatenated to the input of every layer, so a layer
-    deep in the stack (e.g. one that grows a relational mask by the distance d) still reads the text."""
+    deep in the stack (e.g. one that grows a relational mask by the distance d) still reads the text.
+
+    Layers with a kernel > 1 also see a 3x3 max-pooled copy of their input: "some neighbour has the
+    feature" is then one ReLU away, which is what growing a forbidden region by one cell needs (without
+    it, training sat for many epochs on the text-blind "every hazard is risky" solution).
+    """
 
     def __init__(self, obs_dim: int, text_dim: int, channels: Sequence[int], kernel_sizes: Sequence[int]) -> None:
         super().__init__()
+        self.kernel_sizes = list(kernel_sizes)
         if len(channels) != len(kernel_sizes):
             raise ValueError(f"conv_channels {list(channels)} and kernel_sizes {list(kernel_sizes)} differ in length")
         self.convs = nn.ModuleList()
@@ -39,13 +46,15 @@ class _TextConvStack(nn.Module):
         for out, k in zip(channels, kernel_sizes):
             if k % 2 != 1:
                 raise ValueError(f"kernel sizes must be odd (same-size padding), got {k}")
-            self.convs.append(nn.Conv2d(in_channels + text_dim, out, k, padding=k // 2))
+            pooled = in_channels if k > 1 else 0
+            self.convs.append(nn.Conv2d(in_channels + pooled + text_dim, out, k, padding=k // 2))
             in_channels = out
         self.out_channels = in_channels + (0 if channels else text_dim)
 
     def forward(self, x: torch.Tensor, tiled_text: torch.Tensor) -> torch.Tensor:
-        for conv in self.convs:
-            x = torch.relu(conv(torch.cat([x, tiled_text], dim=1)))
+        for conv, k in zip(self.convs, self.kernel_sizes):
+            parts = [x, F.max_pool2d(x, 3, stride=1, padding=1)] if k > 1 else [x]
+            x = torch.relu(conv(torch.cat([*parts, tiled_text], dim=1)))
         return x if self.convs else torch.cat([x, tiled_text], dim=1)
 
 

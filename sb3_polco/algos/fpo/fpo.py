@@ -8,22 +8,21 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
-from sb3_polco.algos.common.cost_trpo import CostTRPO
+from sb3_polco.algos.trpo.trpo import TRPO
 
 SelfFPO = TypeVar("SelfFPO", bound="FPO")
 
 
-class FPO(CostTRPO):
+class FPO(TRPO):
     """
     Fixed Penalty Optimization (FPO): TRPO on the penalised reward ``r_t − penalty · c_t``.
 
     The fixed-penalty baseline of POLCO (Yang et al. 2021, "Safe Reinforcement Learning with Natural Language
     Constraints", https://arxiv.org/abs/2010.05150; "PN w/ FPO" in its figures, penalty 1 per unit of cost). The
-    policy update is sb3-contrib's ``TRPO.train`` unchanged; only the rewards stored in the rollout buffer are
-    penalised. ``rollout/ep_rew_mean`` still reports the env's reward, and the cost metrics
+    policy update is :class:`sb3_polco.TRPO`'s (PCPO's without the projection); only the rewards stored in the
+    rollout buffer are penalised. ``rollout/ep_rew_mean`` still reports the env's reward, and the cost metrics
     (``rollout/ep_cost_mean``, ``rollout/ep_cost_violation``) are logged as for PCPO. The cost limit only enters the
-    violation metric; the penalty does not depend on it. The policy's cost head is not trained (``TRPO.train``
-    only fits ``value_net``, here on the penalised return).
+    violation metric; the penalty does not depend on it. ``value_net`` is fitted to the penalised return.
 
     See :class:`sb3_polco.PCPO` (and :class:`sb3_contrib.TRPO`) for the other arguments.
 

@@ -25,6 +25,9 @@ SelfPCPO = TypeVar("SelfPCPO", bound="PCPO")
 
 
 class PCPO(CostTRPO):
+    #: project the reward step onto the cost constraint (False in the TRPO and FPO baselines)
+    constrained: bool = True
+
     """
     Projection-based Constrained Policy Optimization (PCPO).
 
@@ -208,6 +211,11 @@ class PCPO(CostTRPO):
 
         # b = J_C(π_k) − h per episode; the cost surrogate is put in the same units: (per-step mean) × episode length.
         b, episode_length = self._train_cost_tracker.constraint_value()
+        logged_b = b
+        if not self.constrained:
+            # TRPO (and FPO): no cost gradient and a satisfied constraint, so the step is the plain reward step
+            # and the line search TRPO's (KL <= δ and reward improvement).
+            cost_advantages, b = th.zeros_like(cost_advantages), -1.0
         reward_surrogate = (advantages * ratio).mean()
         cost_surrogate = episode_length * (cost_advantages * ratio).mean()
         kl_div = kl_divergence(distribution, old_distribution).mean()
@@ -241,7 +249,7 @@ class PCPO(CostTRPO):
         self.logger.record("train/is_line_search_success", float(accepted))
         self.logger.record("train/line_search_backtracks", n_backtracks)
         self.logger.record("train/pcpo_nu", direction.nu)
-        self.logger.record("train/pcpo_b", b)
+        self.logger.record("train/pcpo_b", logged_b)
         self.logger.record("train/pcpo_eta", direction.eta)
         self.logger.record("train/pcpo_kl_bound", direction.kl_bound)
         self.logger.record("train/pcpo_predicted_kl", direction.predicted_kl)

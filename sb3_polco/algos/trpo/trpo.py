@@ -6,21 +6,23 @@ from typing import TypeVar
 
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from sb3_polco.algos.common.cost_trpo import CostTRPO
+from sb3_polco.algos.pcpo.pcpo import PCPO
 
 SelfTRPO = TypeVar("SelfTRPO", bound="TRPO")
 
 
-class TRPO(CostTRPO):
+class TRPO(PCPO):
     """
-    sb3-contrib's TRPO (Schulman et al. 2015, https://arxiv.org/abs/1502.05477) with PCPO's cost bookkeeping:
-    the reward update is TRPO's and costs are only logged (``rollout/ep_cost_mean``, ``rollout/ep_cost_violation``),
-    so the baselines' logs read like PCPO's; the cost head is not trained. Unlike ``sb3_contrib.TRPO`` it
-    accepts policies with frozen parameters (a pre-trained interpreter) and takes ``"PolcoPolicy"``.
+    TRPO (Schulman et al. 2015, https://arxiv.org/abs/1502.05477) with PCPO's cost bookkeeping: PCPO's update with
+    the projection switched off, i.e. the reward step η H⁻¹g and TRPO's line search (KL <= δ, reward improvement);
+    costs are logged (``rollout/ep_cost_mean``, ``rollout/ep_cost_violation``) and the cost critic fitted, so the
+    baselines' logs read like PCPO's. Unlike ``sb3_contrib.TRPO`` it accepts policies with frozen parameters (a
+    pre-trained interpreter), sub-samples Dict observations and takes ``"PolcoPolicy"``.
 
-    The constructor arguments are :class:`sb3_polco.PCPO`'s without the projection (see
-    :class:`~sb3_polco.algos.common.cost_trpo.CostTRPO`).
+    The constructor arguments are :class:`sb3_polco.PCPO`'s (``projection`` and ``recovery_kl_factor`` are unused).
     """
+
+    constrained = False
 
     def learn(
         self: SelfTRPO,
