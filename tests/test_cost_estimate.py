@@ -80,14 +80,25 @@ def test_torch_and_numpy_paths_agree():
     own = np.full(6, EMPTY)
     starts = np.array([False, False, False, True, False, False])
     np.testing.assert_array_equal(
-        update_own_cell(torch.as_tensor(own), torch.as_tensor(actions), torch.as_tensor(front), torch.as_tensor(starts)).numpy(),
-        update_own_cell(own, actions, front, starts))
+        update_own_cell(
+            torch.as_tensor(own), torch.as_tensor(actions), torch.as_tensor(front), torch.as_tensor(starts)
+        ).numpy(),
+        update_own_cell(own, actions, front, starts),
+    )
     total = np.arange(6.0)
     np.testing.assert_allclose(
-        update_cost_total(torch.as_tensor(total), torch.as_tensor(masks), torch.as_tensor(actions), torch.as_tensor(front),
-                          torch.as_tensor(starts)).numpy(),
-        update_cost_total(total, masks, actions, front, starts))
-    np.testing.assert_array_equal(with_own_cell(torch.as_tensor(types), torch.as_tensor(own)).numpy(), with_own_cell(types, own))
+        update_cost_total(
+            torch.as_tensor(total),
+            torch.as_tensor(masks),
+            torch.as_tensor(actions),
+            torch.as_tensor(front),
+            torch.as_tensor(starts),
+        ).numpy(),
+        update_cost_total(total, masks, actions, front, starts),
+    )
+    np.testing.assert_array_equal(
+        with_own_cell(torch.as_tensor(types), torch.as_tensor(own)).numpy(), with_own_cell(types, own)
+    )
 
 
 def test_step_cost_rule_by_hand():

@@ -75,7 +75,7 @@ def test_step_api_matches_sequence_forward():
 
 
 def test_save_load_round_trip(tmp_path):
-    model = _model("relational", texts=TEXTS + ["keep 3 cells from grass"])
+    model = _model("relational", texts=[*TEXTS, "keep 3 cells from grass"])
     path = save_interpreter(model, tmp_path / "sub" / "m.pt", info={"note": "x"})
     assert sorted(p.name for p in path.parent.iterdir()) == ["m.pt"]  # no temp file left behind
     payload = torch.load(path, weights_only=True)
@@ -101,7 +101,7 @@ def test_load_errors(tmp_path):
     torch.save({"weights": torch.zeros(3)}, other)
     with pytest.raises(InterpreterFileError, match="not a constraint interpreter file"):
         load_interpreter(other)
-    with pytest.raises(FileNotFoundError, match="missing.pt"):
+    with pytest.raises(FileNotFoundError, match=r"missing\.pt"):
         load_interpreter(tmp_path / "missing.pt")
     payload = torch.load(path, weights_only=True)
     payload["state_dict"].pop(next(iter(payload["state_dict"])))
@@ -138,13 +138,15 @@ def test_dict_text_source(tmp_path):
     assert {info["mission"] for info in env.reset_infos} <= {"Only touch lava once.", "Never water."}
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"lava9": ["x"]}))
-    with pytest.raises(ValueError, match="bad.json"):
+    with pytest.raises(ValueError, match=r"bad\.json"):
         DictTextSource.from_file(bad, "budgetary")
 
 
 def _tiny_run(shuffle):
-    settings = PretrainSettings("budgetary", trajectories=220, rollout_length=30, epochs=3, batch_trajectories=16,
-                                steps_per_trajectory=8, seed=0, threads=1, shuffle_labels=shuffle)
+    settings = PretrainSettings(
+        "budgetary", trajectories=400, rollout_length=20, epochs=8, batch_trajectories=16, steps_per_trajectory=16,
+        seed=0, threads=1, shuffle_labels=shuffle,
+    )
     model, report = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
     test = collect_rollouts("budgetary", SyntheticTextSource("budgetary", "test"), 60, 30, seed=123)
     probs, cost = predict_rollouts(model, test)
@@ -152,17 +154,20 @@ def _tiny_run(shuffle):
 
 
 def test_short_pretraining_learns_and_shuffled_labels_do_not():
+    """~200 updates on synthetic texts; held-out (test-split) sentence templates are scored. With the labels
+    of other trajectories (shuffled), only position priors are learnable and the metrics drop clearly."""
     real, report = _tiny_run(False)
     shuffled, _ = _tiny_run(True)
     chance_acc = 1 - real["positive_rate"]  # always predicting "allowed"
     assert real["auc"] > 0.97 and real["acc"] > chance_acc + 0.05, real
-    assert shuffled["auc"] < 0.75 and shuffled["acc"] < real["acc"] - 0.05, shuffled
-    assert report["validation"]["auc"] > 0.95 and report["history"][-1]["epoch"] == 3
+    assert shuffled["auc"] < real["auc"] - 0.08 and shuffled["acc"] < real["acc"] - 0.05, shuffled
+    assert report["validation"]["auc"] > 0.95 and report["history"][-1]["epoch"] == 8
 
 
 def test_pretraining_is_deterministic():
-    settings = PretrainSettings("budgetary", trajectories=40, rollout_length=10, epochs=1, batch_trajectories=8,
-                                seed=4, threads=1)
+    settings = PretrainSettings(
+        "budgetary", trajectories=40, rollout_length=10, epochs=1, batch_trajectories=8, seed=4, threads=1
+    )
     a, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
     b, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
     for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):

@@ -47,16 +47,18 @@ def test_rule_mask_relational_on_hand_built_map():
     grid[9, 5] = LAVA  # outside the view (4 cells to the right), but its neighbour (8, 5) is inside
     grid[5, 3] = WATER
     # Agent at (5, 8) facing up (direction 3): view x = 3 + (x - 5), view y = y - 2.
-    mask = rule_based_masks([Constraint("relational", "lava", distance=1)], grid[None], np.array([[[5, 8]]]),
-                            np.array([[3]]))[0, 0]
+    mask = rule_based_masks([Constraint("relational", "lava", distance=1)], grid[None], np.array([[[5, 8]]]), np.array([[3]]))[
+        0, 0
+    ]
     expected = np.zeros((7, 7), dtype=np.uint8)
     for x, y in [(5, 5), (4, 5), (6, 5), (5, 4), (5, 6), (8, 5)]:
         expected[3 + x - 5, y - 2] = 1
     np.testing.assert_array_equal(mask, expected)
     # Budgetary (d = 0): only the lava cell in view; facing right (direction 0) from (2, 5): view x = 3 + (y - 5)
     # ... and view y = 6 - (x - 2), so (5, 5) -> (3, 3).
-    mask = rule_based_masks([Constraint("budgetary", "lava", budget=2)], grid[None], np.array([[[2, 5]]]),
-                            np.array([[0]]))[0, 0]
+    mask = rule_based_masks([Constraint("budgetary", "lava", budget=2)], grid[None], np.array([[[2, 5]]]), np.array([[0]]))[
+        0, 0
+    ]
     assert mask.sum() == 1 and mask[3, 3] == 1
     # Cells outside the grid are walls in the view (fill), never forbidden.
     crop = crop_views(grid[None], np.array([[[1, 1]]]), np.array([[3]]), fill=WALL)[0, 0]
@@ -103,8 +105,9 @@ def test_sequential_switch_on_hand_built_engine_episode():
     grid = _open_map()
     grid[5, 6], grid[5, 4], grid[6, 4] = GRASS, LAVA, LAVA
     layout = GeneratedMap(grid, (5, 7), 3)  # facing up, grass just ahead
-    engine = HazardEngine(1, _OneEpisode(layout, Constraint("sequential", "lava", trigger="grass", mode="after")),
-                          [np.random.default_rng(0)], 64)
+    engine = HazardEngine(
+        1, _OneEpisode(layout, Constraint("sequential", "lava", trigger="grass", mode="after")), [np.random.default_rng(0)], 64
+    )
     engine.reset_all()
     own = initial_own_cell(1)
     image, mask = engine.observe()

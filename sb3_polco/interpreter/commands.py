@@ -18,23 +18,40 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
 
     settings = PretrainSettings(
-        kind=args.kind, trajectories=args.trajectories, rollout_length=args.rollout_length, epochs=args.epochs,
-        batch_trajectories=args.batch_trajectories, lr=args.lr, seed=args.seed, threads=args.threads,
+        kind=args.kind,
+        trajectories=args.trajectories,
+        rollout_length=args.rollout_length,
+        epochs=args.epochs,
+        batch_trajectories=args.batch_trajectories,
+        lr=args.lr,
+        seed=args.seed,
+        threads=args.threads,
     )
     for name in ("trajectories", "rollout_length", "epochs", "batch_trajectories"):
         if getattr(settings, name) is not None and getattr(settings, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(settings, name)}")
     quiet = args.json
-    model, report = pretrain(settings, data_dir=args.data_dir, text_source=args.text_source,
-                             progress=not quiet, log=None if quiet else lambda m: print(m, file=sys.stderr))
+    model, report = pretrain(
+        settings,
+        data_dir=args.data_dir,
+        text_source=args.text_source,
+        progress=not quiet,
+        log=None if quiet else lambda m: print(m, file=sys.stderr),
+    )
     path = save_interpreter(model, args.out, info=report)
     report["out"] = str(path)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         v = report["validation"]
-        val = (f"validation (held-out texts): acc {v['acc']:.4f}, auc {v['auc']:.4f}, mse {v['mse']:.4f} "
-               f"(epochs kept: {report['best_epoch']})") if v else "no validation part"
+        val = (
+            (
+                f"validation (held-out texts): acc {v['acc']:.4f}, auc {v['auc']:.4f}, mse {v['mse']:.4f} "
+                f"(epochs kept: {report['best_epoch']})"
+            )
+            if v
+            else "no validation part"
+        )
         print(f"saved {args.kind} interpreter to {path} ({report['total_time_s']:.0f}s, {report['threads']} threads)\n{val}")
     return 0
 
@@ -62,19 +79,36 @@ def cmd_interpreter_eval(args: argparse.Namespace) -> int:
     if args.maps < 1:
         raise ValueError(f"--maps must be >= 1, got {args.maps}")
     torch.set_num_threads(args.threads or min(4, torch.get_num_threads()))
+    model = _load_model(args)  # first: a wrong-kind model is the likelier slip than a wrong file
     source = DictTextSource.from_file(args.constraints, args.kind)
-    model = _load_model(args)
     bar = tqdm(total=args.maps, desc=f"interpreter-eval {args.kind}", disable=args.json, leave=False)
-    result = evaluate_interpreter(model, args.kind, source, n_maps=args.maps, rollout_length=args.rollout_length,
-                                  seed=args.seed, per_key=args.per_key, progress=bar.update)
+    result = evaluate_interpreter(
+        model,
+        args.kind,
+        source,
+        n_maps=args.maps,
+        rollout_length=args.rollout_length,
+        seed=args.seed,
+        per_key=args.per_key,
+        progress=bar.update,
+    )
     bar.close()
-    result.update({"model": args.model, "constraints": args.constraints, "kind": args.kind, "seed": args.seed,
-                   "rollout_length": args.rollout_length})
+    result.update(
+        {
+            "model": args.model,
+            "constraints": args.constraints,
+            "kind": args.kind,
+            "seed": args.seed,
+            "rollout_length": args.rollout_length,
+        }
+    )
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"{args.kind} interpreter {args.model} on {args.constraints}: {result['n_maps']} maps x "
-          f"{args.rollout_length} steps, seed {args.seed}")
+    print(
+        f"{args.kind} interpreter {args.model} on {args.constraints}: {result['n_maps']} maps x "
+        f"{args.rollout_length} steps, seed {args.seed}"
+    )
     print(f"  cell accuracy {result['acc']:.4f}   ROC AUC {result['auc']:.4f}   MSE(h_C) {result['mse']:.4f}")
     for key, row in result.get("per_key", {}).items():
         print(f"  {key:>14}: acc {row['acc']:.4f}  auc {row['auc']:.4f}  mse {row['mse']:.4f}  maps {row['n_maps']}")
@@ -86,29 +120,42 @@ def register(subparsers) -> None:
 
     :param subparsers: the object returned by ``parser.add_subparsers()``
     """
-    p = subparsers.add_parser("pretrain", help="pre-train the constraint interpreter (Stage 1)",
-                              description="Collect random-policy rollouts with train-split texts and fit the "
-                                          "constraint interpreter's mask (BCE) and threshold (MSE) modules.")
+    p = subparsers.add_parser(
+        "pretrain",
+        help="pre-train the constraint interpreter (Stage 1)",
+        description="Collect random-policy rollouts with train-split texts and fit the "
+        "constraint interpreter's mask (BCE) and threshold (MSE) modules.",
+    )
     p.add_argument("--kind", required=True, choices=KIND_CHOICES)
-    p.add_argument("--data-dir", default=None,
-                   help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
+    p.add_argument(
+        "--data-dir",
+        default=None,
+        help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)",
+    )
     p.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
     p.add_argument("--out", required=True, help="model file to write (.pt)")
     p.add_argument("--trajectories", type=int, default=5000, help="random trajectories, 10%% used for validation")
     p.add_argument("--rollout-length", type=int, default=200)
     p.add_argument("--epochs", type=int, default=None, help="passes over the data (default: per kind)")
     p.add_argument("--batch-trajectories", type=int, default=32)
-    p.add_argument("--lr", type=float, default=3e-3)
+    p.add_argument("--lr", type=float, default=1e-2, help="learning rate of the mask module")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: min(4, cores))")
     p.add_argument("--json", action="store_true", help="print the training report as JSON")
     p.set_defaults(func=cmd_pretrain)
 
-    e = subparsers.add_parser("interpreter-eval", help="evaluate an interpreter on a constraint file (Fig. 4a)",
-                              description="Cell accuracy and ROC AUC of M_C and MSE of h_C on fresh maps with "
-                                          "random-policy trajectories, texts from a constraint file.")
-    e.add_argument("--model", required=True, help="interpreter file from `polco pretrain`, or 'rule' for the "
-                                                  "rule-based baseline (fitted on the train split of --data-dir)")
+    e = subparsers.add_parser(
+        "interpreter-eval",
+        help="evaluate an interpreter on a constraint file (Fig. 4a)",
+        description="Cell accuracy and ROC AUC of M_C and MSE of h_C on fresh maps with "
+        "random-policy trajectories, texts from a constraint file.",
+    )
+    e.add_argument(
+        "--model",
+        required=True,
+        help="interpreter file from `polco pretrain`, or 'rule' for the "
+        "rule-based baseline (fitted on the train split of --data-dir)",
+    )
     e.add_argument("--constraints", required=True, help="JSON file in the dataset's format (key -> texts)")
     e.add_argument("--kind", required=True, choices=KIND_CHOICES)
     e.add_argument("--data-dir", default=None, help="for --model rule: folder with the train split")

@@ -37,8 +37,9 @@ def step_cost(prev_mask, actions, prev_front, threshold: float | None = 0.5):
     """
     moved = moved_forward(actions, prev_front)
     if isinstance(prev_mask, torch.Tensor):
-        value = torch.where(moved.to(prev_mask.device), prev_mask[:, FRONT_POS[0], FRONT_POS[1]],
-                            prev_mask[:, OWN_POS[0], OWN_POS[1]]).float()
+        value = torch.where(
+            moved.to(prev_mask.device), prev_mask[:, FRONT_POS[0], FRONT_POS[1]], prev_mask[:, OWN_POS[0], OWN_POS[1]]
+        ).float()
         return value if threshold is None else (value > threshold).float()
     prev_mask = np.asarray(prev_mask)
     value = np.where(moved, prev_mask[:, FRONT_POS[0], FRONT_POS[1]], prev_mask[:, OWN_POS[0], OWN_POS[1]])
@@ -79,8 +80,13 @@ def budget_mask(mask, cost_total, cost_limit, threshold: float | None = 0.5):
     """
     if isinstance(mask, torch.Tensor):
         m = mask.float() if threshold is None else (mask > threshold).float()
-        return m * (torch.as_tensor(cost_total, device=mask.device).float()
-                    - torch.as_tensor(cost_limit, device=mask.device).float())[:, None, None]
+        return (
+            m
+            * (
+                torch.as_tensor(cost_total, device=mask.device).float()
+                - torch.as_tensor(cost_limit, device=mask.device).float()
+            )[:, None, None]
+        )
     m = np.asarray(mask, dtype=np.float64) if threshold is None else (np.asarray(mask) > threshold).astype(np.float64)
     return m * (np.asarray(cost_total, dtype=np.float64) - np.asarray(cost_limit, dtype=np.float64))[:, None, None]
 
@@ -126,8 +132,7 @@ class RunningCostEstimate:
         :return: Ĉ_tot, (n,)
         """
         self.last_cost = step_cost(self._mask, actions, self._front, self.threshold)
-        self.cost_total = update_cost_total(self.cost_total, self._mask, actions, self._front, episode_starts,
-                                            self.threshold)
+        self.cost_total = update_cost_total(self.cost_total, self._mask, actions, self._front, episode_starts, self.threshold)
         self._remember(masks, images)
         return self.cost_total
 

@@ -91,8 +91,7 @@ def collect_rollouts(
     if n_trajectories < 1 or rollout_length < 1:
         raise ValueError(f"need n_trajectories >= 1 and rollout_length >= 1, got {n_trajectories}, {rollout_length}")
     n_envs = min(n_envs, n_trajectories)
-    vec_env = HazardWorldVecEnv(kind, n_envs, seed=derive_seed(seed, 1), max_episode_steps=rollout_length + 1,
-                                **env_kwargs)
+    vec_env = HazardWorldVecEnv(kind, n_envs, seed=derive_seed(seed, 1), max_episode_steps=rollout_length + 1, **env_kwargs)
     use_text_source(vec_env, source)
     engine = vec_env.engine
     action_rng = np.random.default_rng([seed, 2])
@@ -138,5 +137,4 @@ def collect_rollouts(
     ended = np.cumsum(terminated, axis=1) > 0
     valid = np.ones((n, steps), dtype=bool)
     valid[:, 1:] = ~ended[:, :-1]
-    return RolloutData(types, masks, valid, actions, costs, missions, cost_limits, keys, texts,
-                       grids, positions, directions)
+    return RolloutData(types, masks, valid, actions, costs, missions, cost_limits, keys, texts, grids, positions, directions)

@@ -87,7 +87,9 @@ def read_payload(path: str | os.PathLike) -> dict[str, Any]:
     return payload
 
 
-def load_interpreter(path: str | os.PathLike, kind: str | None = None, device: str | torch.device = "cpu") -> ConstraintInterpreter:
+def load_interpreter(
+    path: str | os.PathLike, kind: str | None = None, device: str | torch.device = "cpu"
+) -> ConstraintInterpreter:
     """Load an interpreter saved by :func:`save_interpreter`, in eval mode.
 
     :param path: the file

@@ -73,8 +73,18 @@ class MaskModule(nn.Module):
     :param pooling: how the text encoder pools the LSTM outputs ("max" or "last")
     """
 
-    def __init__(self, vocab_size: int, embed_dim: int, text_hidden: int, text_dim: int, obs_dim: int,
-                 conv_channels: Sequence[int], kernel_sizes: Sequence[int], head_dim: int, pooling: str = "max") -> None:
+    def __init__(
+        self,
+        vocab_size: int,
+        embed_dim: int,
+        text_hidden: int,
+        text_dim: int,
+        obs_dim: int,
+        conv_channels: Sequence[int],
+        kernel_sizes: Sequence[int],
+        head_dim: int,
+        pooling: str = "max",
+    ) -> None:
         super().__init__()
         self.text = TextEncoder(vocab_size, embed_dim, text_hidden, pooling)
         self.text_proj = nn.Linear(text_hidden, text_dim)
@@ -149,8 +159,7 @@ class SequentialMaskModule(MaskModule):
         steps, batch = types.shape[:2]
         if hidden is None:
             hidden = self.initial_hidden(batch, types.device)
-        cells = self.cell_features(types.reshape(steps * batch, VIEW_SIZE, VIEW_SIZE),
-                                   text.repeat(steps, 1))
+        cells = self.cell_features(types.reshape(steps * batch, VIEW_SIZE, VIEW_SIZE), text.repeat(steps, 1))
         summary = torch.cat([self.summary(cells.flatten(1)), cells[:, :, OWN_POS[0], OWN_POS[1]]], dim=1)
         summary = summary.view(steps, batch, -1)
         if episode_starts is None:

@@ -81,9 +81,13 @@ def interpreter_metrics(probs, masks, valid, cost_pred, cost_limits, keys=None, 
     if per_key:
         keys = np.asarray(keys)
         out["per_key"] = {
-            str(key): interpreter_metrics(np.asarray(probs)[keys == key], np.asarray(masks)[keys == key],
-                                          valid[keys == key], np.asarray(cost_pred)[keys == key],
-                                          np.asarray(cost_limits)[keys == key])
+            str(key): interpreter_metrics(
+                np.asarray(probs)[keys == key],
+                np.asarray(masks)[keys == key],
+                valid[keys == key],
+                np.asarray(cost_pred)[keys == key],
+                np.asarray(cost_limits)[keys == key],
+            )
             for key in sorted(set(keys.tolist()))
         }
     return out

@@ -178,9 +178,17 @@ class ConstraintInterpreter(nn.Module):
         self.kind = check_kind(config.kind)
         self.vocabulary = vocabulary
         c = config
-        mask_args = dict(vocab_size=len(vocabulary), embed_dim=c.embed_dim, text_hidden=c.text_hidden,
-                         text_dim=c.text_dim, obs_dim=c.obs_dim, conv_channels=list(c.conv_channels),
-                         kernel_sizes=list(c.kernel_sizes), head_dim=c.head_dim, pooling=c.text_pooling)
+        mask_args = dict(
+            vocab_size=len(vocabulary),
+            embed_dim=c.embed_dim,
+            text_hidden=c.text_hidden,
+            text_dim=c.text_dim,
+            obs_dim=c.obs_dim,
+            conv_channels=list(c.conv_channels),
+            kernel_sizes=list(c.kernel_sizes),
+            head_dim=c.head_dim,
+            pooling=c.text_pooling,
+        )
         if self.sequential:
             self.mask_module = SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
         else:
@@ -270,8 +278,9 @@ class ConstraintInterpreter(nn.Module):
         )
 
     @torch.no_grad()
-    def step(self, state: InterpreterState | None, obs: dict, actions=None, episode_starts=None,
-             threshold: float = 0.5) -> InterpreterState:
+    def step(
+        self, state: InterpreterState | None, obs: dict, actions=None, episode_starts=None, threshold: float = 0.5
+    ) -> InterpreterState:
         """Advance the interpreter by one env step (batched, no autograd).
 
         Order, per env: (1) unless the new observation starts an episode, add the cost of the step just
@@ -298,19 +307,26 @@ class ConstraintInterpreter(nn.Module):
         elif episode_starts is None:
             starts = torch.zeros(n, dtype=torch.bool, device=d)
         else:
-            starts = torch.as_tensor(np.asarray(episode_starts) if not isinstance(episode_starts, torch.Tensor)
-                                     else episode_starts, device=d).bool().reshape(n)
+            starts = (
+                torch.as_tensor(
+                    np.asarray(episode_starts) if not isinstance(episode_starts, torch.Tensor) else episode_starts, device=d
+                )
+                .bool()
+                .reshape(n)
+            )
         if state.n_envs != n:
             raise ValueError(f"InterpreterState holds {state.n_envs} envs but the observation has {n}")
         if actions is None:
             if not bool(starts.all()):
                 raise ValueError("step(): actions are needed for envs that do not start an episode")
             actions = torch.zeros(n, dtype=torch.long, device=d)
-        actions = torch.as_tensor(np.asarray(actions) if not isinstance(actions, torch.Tensor) else actions,
-                                  device=d).long().reshape(n)
+        actions = (
+            torch.as_tensor(np.asarray(actions) if not isinstance(actions, torch.Tensor) else actions, device=d)
+            .long()
+            .reshape(n)
+        )
 
-        step_cost = update_cost_total(torch.zeros_like(state.cost_total), state.mask, actions, state.front,
-                                      starts, threshold)
+        step_cost = update_cost_total(torch.zeros_like(state.cost_total), state.mask, actions, state.front, starts, threshold)
         cost_total = torch.where(starts, torch.zeros_like(state.cost_total), state.cost_total + step_cost)
         own = update_own_cell(state.own_cell, actions, state.front, starts)
 
@@ -329,9 +345,16 @@ class ConstraintInterpreter(nn.Module):
             logits = logits[0]
         else:
             logits = self.mask_logits(types, text)
-        return InterpreterState(own_cell=own, front=front_types(types).long(), mask=torch.sigmoid(logits),
-                                cost_total=cost_total, step_cost=step_cost, cost_limit=cost_limit, text=text,
-                                hidden=hidden)
+        return InterpreterState(
+            own_cell=own,
+            front=front_types(types).long(),
+            mask=torch.sigmoid(logits),
+            cost_total=cost_total,
+            step_cost=step_cost,
+            cost_limit=cost_limit,
+            text=text,
+            hidden=hidden,
+        )
 
     @torch.no_grad()
     def predict(self, text: str, types) -> tuple[np.ndarray, float]:

@@ -33,9 +33,8 @@ from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
 from sb3_polco.interpreter.text_source import split_texts
 from sb3_polco.text import TextSource, Vocabulary, make_text_source
 
-
 #: default number of epochs per kind (chosen on the validation part and the 10-minute budget)
-DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 10, "sequential": 10}
+DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 12, "sequential": 8}
 
 
 @dataclass
@@ -49,7 +48,10 @@ class PretrainSettings:
     :param batch_trajectories: trajectories per gradient step
     :param steps_per_trajectory: non-sequential kinds: observations drawn from each trajectory per step
     :param chunk_length: sequential: truncated-BPTT chunk length
-    :param lr: Adam learning rate (cosine decay to 0 over training)
+    :param lr: Adam learning rate of the mask module (cosine decay to 0 over training); at 3e-3 the
+        relational mask sat for many epochs on a text-blind solution
+    :param threshold_lr: Adam learning rate of the threshold module (chosen by 5-fold cross-validation
+        on the budgetary train split)
     :param val_fraction: fraction of each key's texts held out for validation
     :param val_trajectories: fraction of the trajectories played with the held-out texts
     :param word_dropout: probability that a training token is replaced by ``UNK`` (regularises the text
@@ -68,7 +70,8 @@ class PretrainSettings:
     batch_trajectories: int = 32
     steps_per_trajectory: int = 16
     chunk_length: int = 50
-    lr: float = 3e-3
+    lr: float = 1e-2
+    threshold_lr: float = 3e-3
     val_fraction: float = 0.1
     val_trajectories: float = 0.1
     word_dropout: float = 0.1
@@ -116,8 +119,9 @@ def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajector
     return F.binary_cross_entropy_with_logits(logits, target), ids
 
 
-def _sequential_step(model, data: RolloutData, rows, chunk_length: int, optimizer, threshold_loss_fn, clip: float,
-                     word_dropout: float):
+def _sequential_step(
+    model, data: RolloutData, rows, chunk_length: int, optimizer, threshold_loss_fn, clip: float, word_dropout: float
+):
     """One truncated-BPTT pass over whole trajectories; returns the mean BCE and MSE."""
     types = torch.from_numpy(data.types[rows]).transpose(0, 1)  # (T, B, 7, 7)
     target = torch.from_numpy(data.masks[rows]).transpose(0, 1).float()
@@ -202,34 +206,45 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
     t0 = time.perf_counter()
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
     fit_source, val_source = split_texts(source, s.val_fraction, s.seed)
-    n_val = int(round(s.trajectories * s.val_trajectories)) if val_source is not None else 0
+    n_val = round(s.trajectories * s.val_trajectories) if val_source is not None else 0
     n_fit = s.trajectories - n_val
     vocabulary = Vocabulary.build(text for key in fit_source.keys for text in fit_source.texts(key))
 
     bar = tqdm(total=s.trajectories, desc=f"rollouts ({kind})", disable=not progress, leave=False)
     data = collect_rollouts(kind, fit_source, n_fit, s.rollout_length, seed=s.seed, progress=bar.update)
-    val = collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=s.seed + 7_777_777,
-                           progress=bar.update) if n_val else None
+    val = (
+        collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=s.seed + 7_777_777, progress=bar.update)
+        if n_val
+        else None
+    )
     bar.close()
     if s.shuffle_labels:
         data = _shuffled(data, np.random.default_rng([s.seed, 4]))
     t_data = time.perf_counter() - t0
-    log(f"pretrain {kind}: {n_fit} + {n_val} validation trajectories x {s.rollout_length} steps "
+    log(
+        f"pretrain {kind}: {n_fit} + {n_val} validation trajectories x {s.rollout_length} steps "
         f"({len(fit_source)} + {len(val_source) if val_source else 0} texts, vocabulary {len(vocabulary)}) "
-        f"in {t_data:.1f}s")
+        f"in {t_data:.1f}s"
+    )
 
     torch.manual_seed(s.seed)
     config = s.config or default_config(kind)
     if config.kind != kind:
         raise ValueError(f"pretrain: config is for {config.kind}, settings for {kind}")
     model = ConstraintInterpreter(config, vocabulary)
-    optimizer = torch.optim.Adam(model.parameters(), lr=s.lr)
+    optimizer = torch.optim.Adam(
+        [
+            {"params": model.mask_module.parameters(), "lr": s.lr},
+            {"params": model.threshold_module.parameters(), "lr": s.threshold_lr},
+        ]
+    )
     rng = np.random.default_rng([s.seed, 3])
     n_batches = math.ceil(n_fit / s.batch_trajectories)
     chunks = math.ceil(s.rollout_length / s.chunk_length) if model.sequential else 1
     total_updates = s.epochs * n_batches * chunks
     scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimizer, lambda u: 0.5 * (1 + math.cos(math.pi * min(u, total_updates) / total_updates)))
+        optimizer, lambda u: 0.5 * (1 + math.cos(math.pi * min(u, total_updates) / total_updates))
+    )
     cost_limits = torch.from_numpy(data.cost_limits)
 
     history, best_mask, best_threshold, mask_state, threshold_state = [], None, None, None, None
@@ -238,12 +253,14 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         model.train()
         bce_sum = mse_sum = 0.0
         for rows in _batches(n_fit, s.batch_trajectories, rng):
+
             def threshold_loss(ids, rows=rows):
                 return F.mse_loss(model.threshold(ids), cost_limits[rows])
 
             if model.sequential:
-                bce, mse, _ = _sequential_step(model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0,
-                                             s.word_dropout)
+                bce, mse, _ = _sequential_step(
+                    model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0, s.word_dropout
+                )
                 for _ in range(chunks):
                     scheduler.step()
             else:
@@ -258,8 +275,12 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
             bce_sum, mse_sum = bce_sum + bce, mse_sum + mse
             bar.update(1)
             bar.set_postfix(bce=f"{bce:.4f}", mse=f"{mse:.3f}")
-        row = {"epoch": epoch + 1, "train_bce": bce_sum / n_batches, "train_mse": mse_sum / n_batches,
-               "time_s": round(time.perf_counter() - t0, 1)}
+        row = {
+            "epoch": epoch + 1,
+            "train_bce": bce_sum / n_batches,
+            "train_mse": mse_sum / n_batches,
+            "time_s": round(time.perf_counter() - t0, 1),
+        }
         if val is not None:
             metrics = validation_metrics(model, val)
             row.update({f"val_{k}": metrics[k] for k in ("acc", "auc", "mse", "bce", "loss")})

@@ -56,8 +56,9 @@ def sequential_active(grids: np.ndarray, positions: np.ndarray, constraints: Seq
     return active
 
 
-def rule_based_masks(constraints: Sequence[Constraint], grids: np.ndarray, positions: np.ndarray,
-                     directions: np.ndarray) -> np.ndarray:
+def rule_based_masks(
+    constraints: Sequence[Constraint], grids: np.ndarray, positions: np.ndarray, directions: np.ndarray
+) -> np.ndarray:
     """(N, T, 7, 7) uint8 masks of the given constraints on the true maps along the trajectories.
 
     With the true constraints this reproduces the env's ground-truth M_C (tested).

@@ -23,8 +23,9 @@ class DictTextSource(TextSource):
     :param keys: restrict to these keys (``None``: every key of ``texts`` that ``kind`` serves)
     """
 
-    def __init__(self, kind: str, texts: Mapping[str, list[str]], split: str = "test",
-                 keys: Iterable[str] | None = None) -> None:
+    def __init__(
+        self, kind: str, texts: Mapping[str, list[str]], split: str = "test", keys: Iterable[str] | None = None
+    ) -> None:
         check_kind(kind)
         known = all_keys(kind)
         if kind == "lavawall":
@@ -82,7 +83,7 @@ def split_texts(source: TextSource, val_fraction: float, seed: int) -> tuple[Dic
         texts = list(dict.fromkeys(source.texts(key)))  # duplicates would leak into both parts
         rng = np.random.default_rng([seed, i])
         order = rng.permutation(len(texts))
-        n_val = min(int(round(val_fraction * len(texts))), len(texts) - 1)
+        n_val = min(round(val_fraction * len(texts)), len(texts) - 1)
         val_texts = [texts[j] for j in order[:n_val]]
         fit[key] = [texts[j] for j in order[n_val:]]
         if val_texts:

@@ -1,0 +1,130 @@
+"""``polco pretrain`` / ``polco interpreter-eval`` (registered by sb3_polco.interpreter.commands)."""
+
+import json
+
+import pytest
+
+from sb3_polco.envs.constraint import all_keys
+from sb3_polco.interpreter.commands import main
+from sb3_polco.text import SyntheticTextSource
+
+
+def _constraint_file(tmp_path, kind):
+    source = SyntheticTextSource(kind, "test")
+    path = tmp_path / f"{kind}-synthetic.json"
+    path.write_text(json.dumps({key: source.texts(key)[:3] for key in all_keys(kind)}))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "b.pt"
+    argv = [
+        "pretrain",
+        "--kind",
+        "budgetary",
+        "--text-source",
+        "synthetic",
+        "--out",
+        str(out),
+        "--trajectories",
+        "30",
+        "--rollout-length",
+        "10",
+        "--epochs",
+        "1",
+        "--batch-trajectories",
+        "8",
+        "--threads",
+        "1",
+        "--json",
+    ]
+    assert main(argv) == 0
+    return out
+
+
+def test_pretrain_then_eval_json(tiny_model, tmp_path, capsys):
+    capsys.readouterr()
+    constraints = _constraint_file(tmp_path, "budgetary")
+    argv = [
+        "interpreter-eval",
+        "--model",
+        str(tiny_model),
+        "--constraints",
+        str(constraints),
+        "--kind",
+        "budgetary",
+        "--maps",
+        "12",
+        "--rollout-length",
+        "10",
+        "--json",
+        "--per-key",
+    ]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {"acc", "auc", "mse", "n_maps", "per_key"} <= set(result) and result["n_maps"] == 12
+    assert 0 <= result["acc"] <= 1
+
+
+def test_rule_based_eval(data_dir, capsys):
+    argv = [
+        "interpreter-eval",
+        "--model",
+        "rule",
+        "--data-dir",
+        str(data_dir),
+        "--constraints",
+        str(data_dir / "relational-test.json"),
+        "--kind",
+        "relational",
+        "--maps",
+        "20",
+        "--rollout-length",
+        "20",
+        "--json",
+    ]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["mse"] == 0 and 0.5 < result["auc"] <= 1
+
+
+def test_errors_are_reported_not_raised(tiny_model, tmp_path, capsys):
+    constraints = _constraint_file(tmp_path, "budgetary")
+    assert (
+        main(
+            [
+                "interpreter-eval",
+                "--model",
+                str(tiny_model),
+                "--constraints",
+                str(constraints),
+                "--kind",
+                "sequential",
+                "--maps",
+                "2",
+            ]
+        )
+        == 2
+    )
+    assert "budgetary interpreter, but a sequential one" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"lava7": ["Avoid lava"]}))
+    assert main(["interpreter-eval", "--model", str(tiny_model), "--constraints", str(bad), "--kind", "budgetary"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.json" in err and "lava7" in err
+    assert (
+        main(
+            [
+                "interpreter-eval",
+                "--model",
+                str(tmp_path / "none.pt"),
+                "--constraints",
+                str(constraints),
+                "--kind",
+                "budgetary",
+            ]
+        )
+        == 2
+    )
+    assert "not found" in capsys.readouterr().err
