@@ -11,16 +11,6 @@ from sb3_polco.algos import PCPO
 from sb3_polco.algos.common.buffers import CostRolloutBuffer, DictCostRolloutBuffer, compute_gae
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
 
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
 # One env, four steps: episode A is steps 0-1 (ends after step 1), episode B starts at step 2 and is still running.
 COSTS = np.array([[1.0], [0.0], [2.0], [1.0]], dtype=np.float32)
 VALUES = np.array([[0.5], [0.4], [0.3], [0.2]], dtype=np.float32)

@@ -5,7 +5,6 @@ import os
 
 import numpy as np
 import pytest
-import torch as th
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
@@ -15,16 +14,6 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from sb3_polco.algos import FPO, PCPO, CostLoggerCallback
 from sb3_polco.algos.common.costs import EpisodeCostTracker
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
 
 SMALL = dict(n_steps=64, batch_size=64, seed=0, policy_kwargs=dict(net_arch=[16]))
 ROLLOUT_KEYS = {"rollout/ep_cost_mean", "rollout/ep_cost_violation", "rollout/ep_rew_mean"}

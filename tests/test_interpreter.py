@@ -144,8 +144,15 @@ def test_dict_text_source(tmp_path):
 
 def _tiny_run(shuffle):
     settings = PretrainSettings(
-        "budgetary", trajectories=400, rollout_length=20, epochs=8, batch_trajectories=16, steps_per_trajectory=16,
-        seed=0, threads=1, shuffle_labels=shuffle,
+        "budgetary",
+        trajectories=400,
+        rollout_length=20,
+        epochs=8,
+        batch_trajectories=16,
+        steps_per_trajectory=16,
+        seed=0,
+        threads=1,
+        shuffle_labels=shuffle,
     )
     model, report = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
     test = collect_rollouts("budgetary", SyntheticTextSource("budgetary", "test"), 60, 30, seed=123)

@@ -7,22 +7,11 @@ Run with ``pytest -m slow tests/test_pcpo_learning.py -s`` to see the numbers.
 
 import numpy as np
 import pytest
-import torch as th
 from sb3_contrib import TRPO
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_polco.algos import FPO, PCPO
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
 
 HORIZON, LIMIT, TIMESTEPS = 10, 3.0, 40_000
 KWARGS = dict(n_steps=256, batch_size=256, seed=0, policy_kwargs=dict(net_arch=[32, 32]))

@@ -14,16 +14,6 @@ from torch import nn
 from sb3_polco.algos import FPO, PCPO, CostActorCriticPolicy, CostInfoWrapper, policy_aliases
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv, SixTupleCostEnv
 
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
 N_STEPS = 64
 SMALL = dict(n_steps=N_STEPS, batch_size=64, n_critic_updates=2, seed=0, policy_kwargs=dict(net_arch=[16]))
 

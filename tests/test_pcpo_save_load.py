@@ -9,16 +9,6 @@ from sb3_polco.algos import FPO, PCPO
 from sb3_polco.algos.common.buffers import DictCostRolloutBuffer
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
 
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # Tiny networks: torch's intra-op threads only add contention (much slower on a busy 2-core machine).
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
 SMALL = dict(n_steps=64, batch_size=64, seed=0, policy_kwargs=dict(net_arch=[16]))
 
 

@@ -16,13 +16,6 @@ from tests.test_policies import untrained_interpreter
 ALGOS = [PCPO, TRPO, FPO]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 @pytest.fixture(scope="module")
 def interpreter_file(tmp_path_factory):
