@@ -568,3 +568,12 @@ def test_human_window_does_not_block_pickling(monkeypatch):
     clone = pickle.loads(pickle.dumps(env))
     assert clone._window is None and clone.agent_pos == env.agent_pos
     env.close()
+
+
+def test_a_text_source_instance_can_be_given():
+    from sb3_polco.text import SyntheticTextSource
+
+    env = HazardWorldEnv(kind="relational", text_source=SyntheticTextSource("relational", "test", keys=["grass2"]))
+    assert env.reset(seed=0)[1]["key"] == "grass2"
+    with pytest.raises(ValueError, match="kind"):
+        HazardWorldEnv(kind="budgetary", text_source=SyntheticTextSource("relational"))

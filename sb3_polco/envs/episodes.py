@@ -7,7 +7,7 @@ import numpy as np
 from sb3_polco.envs.constraint import check_kind, parse_key
 from sb3_polco.envs.engine import EpisodeBatch
 from sb3_polco.envs.maps import MAP_UNIFORMS, hazard_world_maps, lavawall_map
-from sb3_polco.text import HashingTokenizer, make_text_source
+from sb3_polco.text import HashingTokenizer, TextSource, make_text_source
 
 
 class EpisodeSampler:
@@ -19,7 +19,7 @@ class EpisodeSampler:
     :param kind: "budgetary", "relational", "sequential" or "lavawall"
     :param split: "train" or "test" texts
     :param data_dir: folder of the crowd-sourced JSON files (else ``POLCO_DATA_DIR``, else synthetic texts)
-    :param text_source: "auto", "crowd" or "synthetic"
+    :param text_source: "auto", "crowd" or "synthetic", or a :class:`~sb3_polco.text.TextSource` instance
     :param keys: restrict episodes to these dataset keys (e.g. ``["lava0", "lava2", "lava4"]``)
     :param hazard_density: probability that a free interior cell holds a hazard (Hazard World maps;
         Lavawall maps hold only their lava walls)
@@ -32,7 +32,7 @@ class EpisodeSampler:
         kind: str,
         split: str = "train",
         data_dir: str | None = None,
-        text_source: str = "auto",
+        text_source: str | TextSource = "auto",
         keys: list[str] | None = None,
         hazard_density: float = 0.5,
         n_walls: int | None = None,
@@ -53,7 +53,13 @@ class EpisodeSampler:
                 keys = ["lava0", "lava2", "lava4"]  # the paper's Lavawall budgets (Fig. 5b)
         elif n_walls is not None or gap_size is not None:
             raise ValueError(f"n_walls and gap_size are Lavawall layout options; kind={kind!r} does not take them")
-        self.source = make_text_source(kind, split=split, data_dir=data_dir, source=text_source, keys=keys)
+        if isinstance(text_source, TextSource):
+            # A ready text source (e.g. any constraint file in the dataset's format); it must be of this kind.
+            if text_source.kind != kind:
+                raise ValueError(f"text source of kind {text_source.kind!r} given to a {kind!r} env")
+            self.source = text_source
+        else:
+            self.source = make_text_source(kind, split=split, data_dir=data_dir, source=text_source, keys=keys)
         self.keys = list(self.source.keys)
         self.constraints = {key: parse_key(kind, key) for key in self.keys}
         self.hazard_density = hazard_density

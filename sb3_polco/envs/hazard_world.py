@@ -20,7 +20,7 @@ from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.episodes import EpisodeSampler
 from sb3_polco.envs.inspection import EpisodeInspection
 from sb3_polco.envs.rendering import render_ansi, render_rgb
-from sb3_polco.text import MISSION_LENGTH, N_BUCKETS
+from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, TextSource
 
 
 def observation_space() -> spaces.Dict:
@@ -89,7 +89,8 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
     :param kind: "budgetary", "relational", "sequential" or "lavawall"
     :param split: "train" or "test" constraint texts
     :param data_dir: folder of the crowd-sourced JSON files; else ``POLCO_DATA_DIR``; else synthetic texts
-    :param text_source: "auto" (crowd texts when a data folder resolves), "crowd" or "synthetic"
+    :param text_source: "auto" (crowd texts when a data folder resolves), "crowd", "synthetic", or a
+        :class:`~sb3_polco.text.TextSource` (e.g. any constraint file in the dataset's format)
     :param keys: restrict episodes to these dataset keys
     :param render_mode: "rgb_array", "human" or "ansi"
     :param hazard_density: probability that a free interior cell holds a hazard
@@ -107,7 +108,7 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
         kind: str = "budgetary",
         split: str = "train",
         data_dir: str | None = None,
-        text_source: str = "auto",
+        text_source: str | TextSource = "auto",
         keys: list[str] | None = None,
         render_mode: str | None = None,
         hazard_density: float = 0.5,
