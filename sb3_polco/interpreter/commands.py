@@ -169,7 +169,7 @@ def register(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Standalone entry (``python -m sb3_polco.interpreter.commands``) until the main CLI registers these."""
+    """Standalone entry (``python -m sb3_polco.interpreter.commands``); ``polco`` registers the same commands."""
     parser = argparse.ArgumentParser(prog="polco")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
