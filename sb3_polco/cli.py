@@ -106,6 +106,37 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sb3_polco.envs.registration import kind_of
+    from sb3_polco.evaluation import evaluate_vec, format_summary, results_to_dicts, summarize
+    from sb3_polco.training import _algorithm
+
+    kind = kind_of(args.env)
+    if (args.model is None) == (args.agent is None):
+        raise ValueError("give either --model FILE or --agent {random,oracle}")
+    if args.model is not None:
+        if not Path(args.model).is_file():
+            raise FileNotFoundError(f"model file {args.model!r} not found")
+        agent = _algorithm(args.algo).load(args.model, device="cpu")
+    else:
+        agent = args.agent
+    group_by = args.group_by or {"relational": "distance", "sequential": "key"}.get(kind, "cost_limit")
+    results = evaluate_vec(agent, kind, args.episodes, seed=args.seed, n_envs=args.n_envs,
+                           deterministic=args.deterministic, with_oracle=True, progress=not args.json,
+                           split=args.split, data_dir=args.data_dir, text_source=args.text_source)
+    summary = summarize(results, group_by=group_by)
+    if args.json:
+        print(json.dumps({"summary": summary, "episodes": results_to_dicts(results) if args.episodes_out else None},
+                         indent=2))
+    else:
+        who = args.model or args.agent
+        print(f"{who} on {args.env} ({args.split} texts), {args.episodes} episodes, seed {args.seed}:")
+        print(format_summary(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="polco", description="Safe RL with natural-language constraints (POLCO)")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -136,6 +167,23 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
     train.add_argument("--json", action="store_true")
     train.set_defaults(func=_cmd_train)
+
+    evaluate = sub.add_parser("evaluate", help="J_R, Δ_C, Δ_RC of a model or a built-in agent, with the oracle ceiling",
+                              description="Evaluate on freshly generated maps with texts of the chosen split "
+                                          "(paper: 5,000 test constraint-map pairs); deterministic for a seed.")
+    _add_env_args(evaluate)
+    who = evaluate.add_mutually_exclusive_group()
+    who.add_argument("--model", default=None, help="a model.zip from `polco train`")
+    who.add_argument("--agent", default=None, choices=("random", "oracle"))
+    evaluate.add_argument("--algo", default="pcpo", choices=("pcpo", "trpo", "fpo"), help="algorithm of --model")
+    evaluate.add_argument("--episodes", type=positive_int, default=5000)
+    evaluate.add_argument("--n-envs", type=positive_int, default=32, help="episodes played in parallel")
+    evaluate.add_argument("--deterministic", action="store_true", help="greedy actions instead of samples")
+    evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key"),
+                          help="breakdown (default: h_C, d for relational, key for sequential)")
+    evaluate.add_argument("--episodes-out", action="store_true", help="with --json: list every episode")
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.set_defaults(func=_cmd_evaluate)
 
     register_interpreter_commands(sub)
 

@@ -102,11 +102,17 @@ def _label(value) -> str:
     return str(int(value)) if isinstance(value, float) and value.is_integer() else str(value)
 
 
+def _group_value(result: EpisodeResult, group_by: str):
+    if group_by == "distance":  # relational keys end in d: "lava2"
+        return int(result.key[-1]) if result.key[-1].isdigit() else result.key
+    return getattr(result, group_by)
+
+
 def summarize(results: list[EpisodeResult], alpha: float = 1.0, group_by: str = "cost_limit") -> dict:
-    """Overall metrics and the same per group (``"cost_limit"`` = per h_C, or ``"key"``)."""
+    """Overall metrics and the same per group (``"cost_limit"`` = per h_C, ``"distance"`` = per d, or ``"key"``)."""
     groups = defaultdict(list)
     for result in results:
-        groups[getattr(result, group_by)].append(result)
+        groups[_group_value(result, group_by)].append(result)
     return {
         "overall": _metrics(results, alpha),
         f"by_{group_by}": {_label(k): _metrics(v, alpha) for k, v in sorted(groups.items())},

@@ -61,3 +61,40 @@ def test_bench_env_rows():
                                                     "HazardWorldVecEnv"]
     assert all(row.steps_per_second > 0 for row in rows)
     assert format_table(rows).count("\n") == len(rows) + 1
+
+
+def test_evaluate_agent_json_and_breakdown(capsys):
+    args = ["evaluate", "--env", "HazardWorld-Relational-v0", "--agent", "oracle", "--episodes", "6", "--n-envs", "3",
+            "--text-source", "synthetic", "--json"]
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out)["summary"]
+    assert first["overall"]["n_episodes"] == 6 and set(first["by_distance"]) <= {"0", "1", "2", "3"}
+    assert first["overall"]["J_R"] == first["overall"]["oracle_J_R"] and first["overall"]["delta_C"] <= 0
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["summary"] == first  # deterministic for a seed
+    assert main(["evaluate", "--episodes", "2"]) == 2
+    assert "--model FILE or --agent" in capsys.readouterr().err
+
+
+def test_train_end_to_end_tiny(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "--env", "HazardWorld-Budgetary-v0", "--timesteps", "64", "--n-envs", "4",
+            "--pretrain-trajectories", "8", "--eval-episodes", "4", "--text-source", "synthetic", "--out", str(out),
+            "--json"]
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["overall"]["n_episodes"] == 4 and summary["timesteps"] >= 64
+    assert {p.name for p in out.iterdir()} >= {"interpreter.pt", "model.zip", "tb", "eval.json", "run.json"}
+    assert main(args) == 2  # an existing model is never overwritten
+    assert "exists" in capsys.readouterr().err
+    assert main(["evaluate", "--model", str(out / "model.zip"), "--episodes", "2", "--text-source", "synthetic",
+                 "--json"]) == 0
+
+
+def test_train_with_bad_data_writes_nothing(tmp_path, capsys):
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "budgetary-train.json").write_text("{not json")
+    out = tmp_path / "run"
+    assert main(["train", "--data-dir", str(tmp_path / "data"), "--out", str(out), "--timesteps", "64"]) == 2
+    assert "budgetary-train.json" in capsys.readouterr().err
+    assert not out.exists()
