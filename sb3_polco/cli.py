@@ -111,7 +111,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     from sb3_polco.envs.registration import kind_of
     from sb3_polco.evaluation import evaluate_vec, format_summary, results_to_dicts, summarize
-    from sb3_polco.training import _algorithm
+    from sb3_polco.training import algorithm_class
 
     kind = kind_of(args.env)
     if (args.model is None) == (args.agent is None):
@@ -119,7 +119,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.model is not None:
         if not Path(args.model).is_file():
             raise FileNotFoundError(f"model file {args.model!r} not found")
-        agent = _algorithm(args.algo).load(args.model, device="cpu")
+        agent = algorithm_class(args.algo).load(args.model, device="cpu")
     else:
         agent = args.agent
     group_by = args.group_by or {"relational": "distance", "sequential": "key"}.get(kind, "cost_limit")

@@ -104,7 +104,8 @@ DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "ba
 COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
 
 
-def _algorithm(name: str):
+def algorithm_class(name: str):
+    """The algorithm class of a name: "pcpo", "trpo" or "fpo"."""
     from sb3_polco import FPO, PCPO, TRPO
 
     return {"pcpo": PCPO, "trpo": TRPO, "fpo": FPO}[name]
@@ -157,7 +158,7 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     if settings.algo != "trpo":
         algo_kwargs.update(COST_ALGO_KWARGS)
     algo_kwargs.update(settings.algo_kwargs)
-    model = _algorithm(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
+    model = algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
                                       tensorboard_log=str(out / "tb"), **algo_kwargs)
     start = time.perf_counter()
     model.learn(settings.timesteps, progress_bar=progress, tb_log_name=settings.run_name)
