@@ -21,7 +21,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, is_vecenv_wrapped
 
 
-def _is_polco_policy(policy_class) -> bool:
+def is_polco_policy(policy_class) -> bool:
+    """Whether an algorithm's policy class is a PolcoPolicy (which needs PolcoVecEnv observations)."""
     from sb3_polco.policies.polco_policy import PolcoPolicy
 
     return isinstance(policy_class, type) and issubclass(policy_class, PolcoPolicy)
@@ -46,7 +47,7 @@ class PolcoSupportMixin:
     env: VecEnv | None
 
     def _setup_model(self) -> None:
-        if not _is_polco_policy(self.policy_class):
+        if not is_polco_policy(self.policy_class):
             super()._setup_model()
             return
         from sb3_polco.policies.polco_policy import interpreter_spec, resolve_interpreter
@@ -64,7 +65,7 @@ class PolcoSupportMixin:
         self.policy_kwargs = {**self.policy_kwargs, "interpreter": interpreter_spec(self.policy.interpreter)}
 
     def set_env(self, env, force_reset: bool = True) -> None:
-        if _is_polco_policy(self.policy_class):
+        if is_polco_policy(self.policy_class):
             env = wrap_for_polco(self._wrap_env(env, self.verbose), self.policy.interpreter)
         super().set_env(env, force_reset)
 
