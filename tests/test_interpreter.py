@@ -1,5 +1,6 @@
 """The constraint interpreter: shapes, save/load, bad input, a short pre-training, the step API."""
 
+import dataclasses
 import json
 import warnings
 
@@ -57,9 +58,12 @@ def test_shapes_and_step_api(kind):
     assert mask.shape == (3, 7, 7) and isinstance(h, float)
 
 
-def test_step_api_matches_sequence_forward():
+@pytest.mark.parametrize("memory_inputs", ["cells", "latch"])
+def test_step_api_matches_sequence_forward(memory_inputs):
     """Stepping env by env (with memory) gives the masks of one pass over the whole sequence."""
-    model = _model("sequential")
+    torch.manual_seed(0)
+    config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
+    model = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()
     data = collect_rollouts("sequential", SyntheticTextSource("sequential"), 4, 30, seed=0)
     probs, cost_pred = predict_rollouts(model, data)
     state = None
@@ -87,6 +91,26 @@ def test_save_load_round_trip(tmp_path):
     a, b = model.step(None, obs), loaded.step(None, obs)
     assert torch.equal(a.mask, b.mask) and torch.equal(a.cost_limit, b.cost_limit)
     assert loaded.info == {"note": "x"}
+
+
+@pytest.mark.parametrize("memory_inputs", ["latch", "cells"])
+def test_sequential_memory_variants_round_trip(tmp_path, memory_inputs):
+    """Both memory architectures save and load; a file saved before ``memory_inputs`` existed (no such config
+    field) loads as the older "cells" memory, and the step API matches the sequence forward for both."""
+    torch.manual_seed(0)
+    config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
+    model = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()
+    path = save_interpreter(model, tmp_path / "s.pt")
+    if memory_inputs == "cells":  # as an older file: without the field
+        payload = torch.load(path, weights_only=True)
+        del payload["config"]["memory_inputs"]
+        torch.save(payload, path)
+    loaded = load_interpreter(path, kind="sequential")
+    assert loaded.config.memory_inputs == memory_inputs
+    assert hasattr(loaded.mask_module, "trigger") == (memory_inputs == "latch")
+    obs = _obs(6, np.random.default_rng(2))
+    a, b = model.step(None, obs), loaded.step(None, obs)
+    assert torch.equal(a.mask, b.mask) and a.text.shape == (6, model.mask_module.text_size)
 
 
 def test_load_errors(tmp_path):

@@ -14,7 +14,10 @@ KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
 
 def cmd_pretrain(args: argparse.Namespace) -> int:
     """Run Stage 1 and save the interpreter to ``--out``."""
+    import dataclasses
+
     from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.model import default_config
     from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
 
     settings = PretrainSettings(
@@ -24,6 +27,12 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         epochs=args.epochs,
         batch_trajectories=args.batch_trajectories,
         lr=args.lr,
+        active_weight=args.active_weight,
+        config=(
+            dataclasses.replace(default_config(args.kind), memory_inputs=args.sequential_memory)
+            if args.sequential_memory != "cells"
+            else None
+        ),
         seed=args.seed,
         threads=args.threads,
     )
@@ -139,6 +148,18 @@ def register(subparsers) -> None:
     p.add_argument("--epochs", type=int, default=None, help="passes over the data (default: per kind)")
     p.add_argument("--batch-trajectories", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-2, help="learning rate of the mask module")
+    p.add_argument(
+        "--sequential-memory",
+        default="cells",
+        choices=("cells", "latch"),
+        help="sequential: memory of the mask module (latch: experimental, see docs/INTERPRETER.md)",
+    )
+    p.add_argument(
+        "--active-weight",
+        type=float,
+        default=1.0,
+        help="sequential: weight of the auxiliary loss on the memory's 'constraint active' read-out (0: off)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: min(4, cores))")
     p.add_argument("--json", action="store_true", help="print the training report as JSON")

@@ -37,6 +37,8 @@ class RolloutData:
     :param grids: (N, 13, 13) uint8 initial maps, if recorded (for the rule-based baseline)
     :param positions: (N, T, 2) int8 agent positions, if recorded
     :param directions: (N, T) int8 agent directions, if recorded
+    :param active: (N, T) bool: the env's "constraint in force" flag at each observation (sequential
+        constraints switch it; the ground-truth mask is all zero where it is False)
     """
 
     types: np.ndarray
@@ -51,6 +53,7 @@ class RolloutData:
     grids: np.ndarray | None = None
     positions: np.ndarray | None = None
     directions: np.ndarray | None = None
+    active: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.types)
@@ -98,6 +101,7 @@ def collect_rollouts(
     n, steps = n_trajectories, rollout_length
     types = np.zeros((n, steps, VIEW_SIZE, VIEW_SIZE), dtype=np.uint8)
     masks = np.zeros_like(types)
+    active = np.zeros((n, steps), dtype=bool)
     terminated = np.zeros((n, steps), dtype=bool)  # the step that produced observation t ended the episode
     actions = np.full((n, steps), -1, dtype=np.int8)
     costs = np.zeros((n, steps), dtype=np.float32)
@@ -123,6 +127,7 @@ def collect_rollouts(
             image, mask = engine.observe()
             view = with_own_cell(image[..., 0], own)
             types[rows, t], masks[rows, t] = view[:b], mask[:b]
+            active[rows, t] = engine.active[:b]
             if record_states:
                 positions[rows, t], directions[rows, t] = engine.agent_pos[:b], engine.agent_dir[:b]
             if t == steps - 1:
@@ -137,4 +142,6 @@ def collect_rollouts(
     ended = np.cumsum(terminated, axis=1) > 0
     valid = np.ones((n, steps), dtype=bool)
     valid[:, 1:] = ~ended[:, :-1]
-    return RolloutData(types, masks, valid, actions, costs, missions, cost_limits, keys, texts, grids, positions, directions)
+    return RolloutData(
+        types, masks, valid, actions, costs, missions, cost_limits, keys, texts, grids, positions, directions, active
+    )

@@ -97,6 +97,11 @@ class MaskModule(nn.Module):
     def _head(in_channels: int, head_dim: int) -> nn.Sequential:
         return nn.Sequential(nn.Conv2d(in_channels, head_dim, 1), nn.ReLU(), nn.Conv2d(head_dim, 1, 1))
 
+    @property
+    def text_size(self) -> int:
+        """Size of the vectors :meth:`encode_text` returns."""
+        return self.text_proj.out_features
+
     def encode_text(self, ids: torch.Tensor) -> torch.Tensor:
         """:param ids: (B, L) dense token ids
         :return: (B, text_dim) text vectors (the part that is tiled)
@@ -127,26 +132,74 @@ class SequentialMaskModule(MaskModule):
     features of the agent's own cell, where the trigger is stood on) into the LSTM's input; the LSTM
     output is tiled over the view and concatenated with the cell features before the per-cell head.
 
+    ``memory_inputs`` picks the memory:
+
+    * ``"cells"`` (the default, the measured model): the LSTM described above.
+    * ``"latch"`` (experimental): M̂_C = P(cell is the avoided entity | cell type, text) * P(active), with
+      P(active) from an explicit latch instead of the LSTM: per step a small MLP of the own cell's type
+      (one-hot) and the memory's own text vector (appended to the tiled one by :meth:`encode_text`) gives
+      the probability that the agent stands on the trigger; the log-probability that it has not yet done so
+      is summed over the episode (kept in ``hidden[0][0, :, 0]``, the rest of ``hidden`` is zero), and a
+      text-only "after" probability turns it into P(active). Pre-training can supervise P(active) with the
+      env's flag (:meth:`forward` with ``return_active=True``). At a reduced budget (1,500 trajectories,
+      8 epochs, lr 3e-3) it beat ``"cells"`` on the validation part; not yet measured at the default
+      budget (docs/INTERPRETER.md).
+
     :param memory_dim: LSTM size
     :param summary_dim: size of the per-step LSTM input
+    :param memory_inputs: "cells" or "latch" (see above)
     :param kwargs: the :class:`MaskModule` arguments
     """
 
-    def __init__(self, memory_dim: int, summary_dim: int, **kwargs) -> None:
+    MEMORY_INPUTS = ("cells", "latch")
+
+    def __init__(self, memory_dim: int, summary_dim: int, memory_inputs: str = "cells", **kwargs) -> None:
         super().__init__(**kwargs)
+        if memory_inputs not in self.MEMORY_INPUTS:
+            raise ValueError(f"memory_inputs must be one of {self.MEMORY_INPUTS}, got {memory_inputs!r}")
+        self.memory_inputs = memory_inputs
         c = self.cell_channels
-        self.summary = nn.Sequential(nn.Linear(c * VIEW_SIZE * VIEW_SIZE, summary_dim), nn.ReLU())
-        self.memory = nn.LSTM(summary_dim + c, memory_dim)
+        if memory_inputs == "latch":
+            # The memory's own text vector (trigger entity, "after"/"before"), appended to the tiled one;
+            # the memory reads only it and the own cell's type (the switch depends on nothing else).
+            self.memory_text = nn.Linear(self.text.output_dim, summary_dim)
+            self.trigger = nn.Sequential(
+                nn.Linear(MAX_OBJECT_ID + 1 + summary_dim, summary_dim), nn.ReLU(), nn.Linear(summary_dim, 1)
+            )
+            self.mode_head = nn.Linear(summary_dim, 1)  # logit of "after" (vs "before")
+            lstm_in = 2 * summary_dim
+        else:
+            self.summary = nn.Sequential(nn.Linear(c * VIEW_SIZE * VIEW_SIZE, summary_dim), nn.ReLU())
+            lstm_in = summary_dim + c
+        if memory_inputs == "cells":
+            self.memory = nn.LSTM(lstm_in, memory_dim)
         self.memory_dim = memory_dim
         head_dim = self.head[0].out_channels
-        self.head = self._head(c + memory_dim, head_dim)
+        # "latch": M̂_C = P(cell is the avoided entity | cell, text) * P(active | memory); "cells": one
+        # head over the cell features and the tiled memory.
+        self.head = self._head(c if memory_inputs == "latch" else c + memory_dim, head_dim)
+
+    @property
+    def text_size(self) -> int:
+        extra = self.memory_text.out_features if self.memory_inputs == "latch" else 0
+        return self.text_proj.out_features + extra
+
+    def encode_text(self, ids: torch.Tensor) -> torch.Tensor:
+        """:param ids: (B, L) dense token ids
+        :return: (B, text_size) text vectors: the tiled part (text_dim), then (``memory_inputs="latch"``)
+            the memory's part
+        """
+        hidden = self.text(ids)
+        if self.memory_inputs != "latch":
+            return self.text_proj(hidden)
+        return torch.cat([self.text_proj(hidden), self.memory_text(hidden)], dim=1)
 
     def initial_hidden(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Zero LSTM state ``(h, c)``, each (1, batch, memory_dim)."""
         zeros = torch.zeros(1, batch, self.memory_dim, device=device)
         return zeros, zeros.clone()
 
-    def forward(self, types: torch.Tensor, text: torch.Tensor, hidden=None, episode_starts=None):
+    def forward(self, types: torch.Tensor, text: torch.Tensor, hidden=None, episode_starts=None, return_active=False):
         """Masks over a sequence of views.
 
         :param types: (T, B, 7, 7) object ids
@@ -154,14 +207,22 @@ class SequentialMaskModule(MaskModule):
         :param hidden: LSTM state ``(h, c)`` before the first view (``None``: zeros)
         :param episode_starts: (T, B) bool, True where a view starts a new episode (the memory is reset
             before it); ``None`` when no episode starts inside the sequence
-        :return: ``(logits (T, B, 7, 7), hidden after the last view)``
+        :param return_active: also return the (T, B) logits of "the constraint is active" (needs
+            ``memory_inputs="latch"``)
+        :return: ``(logits (T, B, 7, 7), hidden after the last view)``, plus the active logits if asked
         """
         steps, batch = types.shape[:2]
         if hidden is None:
             hidden = self.initial_hidden(batch, types.device)
-        cells = self.cell_features(types.reshape(steps * batch, VIEW_SIZE, VIEW_SIZE), text.repeat(steps, 1))
-        summary = torch.cat([self.summary(cells.flatten(1)), cells[:, :, OWN_POS[0], OWN_POS[1]]], dim=1)
-        summary = summary.view(steps, batch, -1)
+        flat_types = types.reshape(steps * batch, VIEW_SIZE, VIEW_SIZE)
+        n_tiled = self.text_proj.out_features
+        flat_text = text.repeat(steps, 1)
+        cells = self.cell_features(flat_types, flat_text[:, :n_tiled])
+        if self.memory_inputs == "latch":
+            return self._latch_forward(cells, flat_types, text, hidden, episode_starts, return_active, steps, batch)
+        else:
+            parts = [self.summary(cells.flatten(1)), cells[:, :, OWN_POS[0], OWN_POS[1]]]
+        summary = torch.cat(parts, dim=1).view(steps, batch, -1)
         if episode_starts is None:
             memory, hidden = self.memory(summary, hidden)
         else:
@@ -173,6 +234,45 @@ class SequentialMaskModule(MaskModule):
                 out, (h, c) = self.memory(summary[t : t + 1], (h * k, c * k))
                 outputs.append(out)
             memory, hidden = torch.cat(outputs, dim=0), (h, c)
+        if return_active:
+            raise ValueError("return_active needs memory_inputs='latch'")
         tiled = memory.reshape(steps * batch, -1, 1, 1).expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
         logits = self.head(torch.cat([cells, tiled], dim=1)).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
         return logits, hidden
+
+
+    def _latch_forward(self, cells, flat_types, text, hidden, episode_starts, return_active, steps, batch):
+        """M̂_C = P(entity) * P(active); P(active) from a latch: the log-probability that the trigger has not
+        been stood on yet, summed over the episode's steps, kept in ``hidden[0][0, :, 0]``."""
+        n_tiled = self.text_proj.out_features
+        mem_text = text[:, n_tiled:]
+        own = F.one_hot(flat_types[:, OWN_POS[0], OWN_POS[1]].long(), MAX_OBJECT_ID + 1).to(text.dtype)
+        trig = self.trigger(torch.cat([own, mem_text.repeat(steps, 1)], dim=1)).view(steps, batch)
+        log_not = F.logsigmoid(-trig)  # log P(this step's own cell is not the trigger)
+        s = hidden[0][0, :, 0]
+        if episode_starts is None:
+            untouched = s[None] + torch.cumsum(log_not, dim=0)
+        else:
+            keep = (~torch.as_tensor(episode_starts, device=text.device).bool()).to(text.dtype)
+            outs = []
+            for t in range(steps):
+                s = s * keep[t] + log_not[t]
+                outs.append(s)
+            untouched = torch.stack(outs)
+        untouched = untouched.clamp(max=0.0)
+        p_untouched = torch.exp(untouched)
+        p_after = torch.sigmoid(self.mode_head(mem_text)).view(1, batch)
+        p_active = (p_after * (1 - p_untouched) + (1 - p_after) * p_untouched).clamp(1e-6, 1 - 1e-6)
+        active = torch.log(p_active) - torch.log1p(-p_active)  # (T, B) logits
+        entity = self.head(cells).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
+        log_p = (F.logsigmoid(entity) + torch.log(p_active)[..., None, None]).clamp(max=-1e-7)
+        logits = log_p - _log1mexp(log_p)
+        h = torch.zeros_like(hidden[0])
+        h[0, :, 0] = untouched[-1]
+        new_hidden = (h, torch.zeros_like(hidden[1]))
+        return (logits, new_hidden, active) if return_active else (logits, new_hidden)
+
+
+def _log1mexp(x: torch.Tensor) -> torch.Tensor:
+    """log(1 - exp(x)) for x < 0, numerically stable."""
+    return torch.where(x > -0.6931, torch.log(-torch.expm1(x)), torch.log1p(-torch.exp(x)))

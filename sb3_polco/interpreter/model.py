@@ -51,6 +51,10 @@ class InterpreterConfig:
     :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
+    :param memory_inputs: sequential only: "cells" (the LSTM memory, the default) or "latch" (experimental:
+        entity mask times a latched "constraint active" probability, see
+        :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`); files saved without this field
+        load as "cells"
     :param threshold_dim: hidden size of the threshold module's dense layers
     :param max_budget: largest h_C the threshold module can output
     :param mission_length: token slots of the mission observation
@@ -68,6 +72,7 @@ class InterpreterConfig:
     text_pooling: str = "max"
     memory_dim: int = 16
     summary_dim: int = 16
+    memory_inputs: str = "cells"
     threshold_dim: int = 32
     max_budget: int = 5
     mission_length: int = MISSION_LENGTH
@@ -83,6 +88,8 @@ class InterpreterConfig:
         if unknown:
             raise ValueError(f"unknown interpreter config fields {sorted(unknown)}")
         data = dict(data)
+        # Files written before memory_inputs existed have the older sequential memory.
+        data.setdefault("memory_inputs", "cells")
         for name in ("conv_channels", "kernel_sizes"):
             if name in data:
                 data[name] = [int(c) for c in data[name]]
@@ -190,7 +197,9 @@ class ConstraintInterpreter(nn.Module):
             pooling=c.text_pooling,
         )
         if self.sequential:
-            self.mask_module = SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
+            self.mask_module = SequentialMaskModule(
+                memory_dim=c.memory_dim, summary_dim=c.summary_dim, memory_inputs=c.memory_inputs, **mask_args
+            )
         else:
             self.mask_module = MaskModule(**mask_args)
         self.threshold_module = ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)
@@ -273,7 +282,7 @@ class ConstraintInterpreter(nn.Module):
             cost_total=torch.zeros(n_envs, device=d),
             step_cost=torch.zeros(n_envs, device=d),
             cost_limit=torch.zeros(n_envs, device=d),
-            text=torch.zeros(n_envs, self.config.text_dim, device=d),
+            text=torch.zeros(n_envs, self.mask_module.text_size, device=d),
             hidden=hidden,
         )
 

@@ -59,6 +59,9 @@ class PretrainSettings:
     :param seed: seed of everything
     :param threads: torch CPU threads (``None``: min(4, cores))
     :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
+    :param active_weight: sequential: weight of the auxiliary BCE that supervises the memory's read-out
+        (P(active)) with the env's per-step "constraint active" flag (0: off; used only by the experimental
+        ``memory_inputs="latch"`` memory)
     :param shuffle_labels: sanity check only: pair each trajectory's views with another trajectory's
         masks and budget, which destroys what there is to learn
     """
@@ -78,6 +81,7 @@ class PretrainSettings:
     seed: int = 0
     threads: int | None = None
     config: InterpreterConfig | None = None
+    active_weight: float = 1.0
     shuffle_labels: bool = False
     extra: dict = field(default_factory=dict)
 
@@ -120,22 +124,50 @@ def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajector
 
 
 def _sequential_step(
-    model, data: RolloutData, rows, chunk_length: int, optimizer, threshold_loss_fn, clip: float, word_dropout: float
+    model,
+    data: RolloutData,
+    rows,
+    chunk_length: int,
+    optimizer,
+    threshold_loss_fn,
+    clip: float,
+    word_dropout: float,
+    active_weight: float = 0.0,
 ):
-    """One truncated-BPTT pass over whole trajectories; returns the mean BCE and MSE."""
+    """One truncated-BPTT pass over whole trajectories (the memory state is carried from chunk to chunk,
+    its gradient is not; each trajectory is one episode, so the memory starts at zero); returns the mean
+    mask BCE and threshold MSE.
+
+    With ``active_weight > 0`` (and recorded ``data.active``), the memory's active read-out is also
+    trained (BCE against the env's flag, weighted by ``active_weight``).
+    """
     types = torch.from_numpy(data.types[rows]).transpose(0, 1)  # (T, B, 7, 7)
     target = torch.from_numpy(data.masks[rows]).transpose(0, 1).float()
     weight = torch.from_numpy(data.valid[rows]).transpose(0, 1).float()
+    use_active = (
+        active_weight > 0 and data.active is not None and getattr(model.mask_module, "memory_inputs", "") == "latch"
+    )
+    if use_active:
+        active = torch.from_numpy(data.active[rows]).transpose(0, 1).float()
     hidden, bce_sum, mse_sum, n_chunks = None, 0.0, 0.0, 0
     for start in range(0, types.shape[0], chunk_length):
         sl = slice(start, start + chunk_length)
         ids = _dense_ids(model, data.missions[rows], word_dropout)
-        logits, hidden = model.mask_logits(types[sl], model.text_features(ids), hidden)
+        text = model.text_features(ids)
+        if use_active:
+            logits, hidden, active_logits = model.mask_module(types[sl].long(), text, hidden, return_active=True)
+        else:
+            logits, hidden = model.mask_logits(types[sl], text, hidden)
         w = weight[sl][..., None, None].expand_as(logits)
         bce = (F.binary_cross_entropy_with_logits(logits, target[sl], reduction="none") * w).sum() / w.sum().clamp(min=1)
         mse = threshold_loss_fn(ids)
+        loss = bce + mse
+        if use_active:
+            w_t = weight[sl]
+            aux = (F.binary_cross_entropy_with_logits(active_logits, active[sl], reduction="none") * w_t).sum()
+            loss = loss + active_weight * aux / w_t.sum().clamp(min=1)
         optimizer.zero_grad(set_to_none=True)
-        (bce + mse).backward()
+        loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), clip)
         optimizer.step()
         hidden = (hidden[0].detach(), hidden[1].detach())
@@ -259,7 +291,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
 
             if model.sequential:
                 bce, mse, _ = _sequential_step(
-                    model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0, s.word_dropout
+                    model, data, rows, s.chunk_length, optimizer, threshold_loss, 1.0, s.word_dropout, s.active_weight
                 )
                 for _ in range(chunks):
                     scheduler.step()
