@@ -42,20 +42,30 @@ def _time_vec(kind: str, n_envs: int, n_steps: int, seed: int, **env_kwargs) -> 
 
 
 def bench_env(kind: str = "budgetary", n_steps: int = 20_000, vec_sizes=(1, 16, 256, 1024), seed: int = 0,
-              minigrid_id: str = "MiniGrid-LavaCrossingS9N1-v0", **env_kwargs) -> list[BenchRow]:
+              minigrid_id: str = "MiniGrid-LavaCrossingS9N1-v0", repeats: int = 3, **env_kwargs) -> list[BenchRow]:
     """Measure steps/s of the single env (``gym.make``, with its wrappers), the VecEnv and MiniGrid.
 
+    Each row is the best of ``repeats`` timings (as ``timeit`` reports its minimum): on a shared machine the
+    slower repeats measure the neighbours, not the env.
+
+    :param repeats: timings per row
     :param env_kwargs: Hazard World arguments (``data_dir``, ``text_source``, ...) for both envs
     """
     import minigrid  # noqa: F401  (registers the MiniGrid ids)
 
-    rows = [BenchRow(f"MiniGrid {minigrid_id} (gym.make)", _time_single(gym.make(minigrid_id), n_steps, seed))]
+    def best(measure) -> float:
+        return max(measure() for _ in range(repeats))
+
     env_id = f"HazardWorld-{kind.capitalize()}-v0"
-    rows.append(BenchRow(f"{env_id} (gym.make)", _time_single(gym.make(env_id, **env_kwargs), n_steps, seed)))
+    rows = [
+        BenchRow(f"MiniGrid {minigrid_id} (gym.make)", best(lambda: _time_single(gym.make(minigrid_id), n_steps, seed))),
+        BenchRow(f"{env_id} (gym.make)", best(lambda: _time_single(gym.make(env_id, **env_kwargs), n_steps, seed))),
+    ]
     for n_envs in vec_sizes:
         # Larger batches get more steps so every row runs for a comparable wall time.
         steps = n_steps * max(1, n_envs // 16)
-        rows.append(BenchRow(f"HazardWorldVecEnv n_envs={n_envs}", _time_vec(kind, n_envs, steps, seed, **env_kwargs)))
+        rows.append(BenchRow(f"HazardWorldVecEnv n_envs={n_envs}",
+                             best(lambda n=n_envs, k=steps: _time_vec(kind, n, k, seed, **env_kwargs))))
     return rows
 
 

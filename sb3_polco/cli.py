@@ -75,7 +75,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.target != "env":
         raise SystemExit(f"polco bench: unknown target {args.target!r}; expected 'env'")
-    rows = bench_env(kind=args.kind, n_steps=args.steps, seed=args.seed, data_dir=args.data_dir,
+    rows = bench_env(kind=args.kind, n_steps=args.steps, seed=args.seed, repeats=args.repeats, data_dir=args.data_dir,
                      text_source=args.text_source)
     if args.json:
         print(json.dumps([row.__dict__ for row in rows], indent=2))
@@ -191,6 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("target", choices=("env",))
     bench.add_argument("--kind", default="budgetary", choices=KINDS)
     bench.add_argument("--steps", type=positive_int, default=20_000, help="random steps per single-env row")
+    bench.add_argument("--repeats", type=positive_int, default=3, help="timings per row; the best is reported")
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--data-dir", default=None, help="crowd-sourced texts (default: $POLCO_DATA_DIR, else synthetic)")
     bench.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))

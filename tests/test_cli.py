@@ -56,7 +56,7 @@ def test_module_entry_point_help():
 
 
 def test_bench_env_rows():
-    rows = bench_env(n_steps=300, vec_sizes=(1, 4), text_source="synthetic")
+    rows = bench_env(n_steps=300, vec_sizes=(1, 4), repeats=1, text_source="synthetic")
     assert [row.name.split()[0] for row in rows] == ["MiniGrid", "HazardWorld-Budgetary-v0", "HazardWorldVecEnv",
                                                     "HazardWorldVecEnv"]
     assert all(row.steps_per_second > 0 for row in rows)
