@@ -197,6 +197,7 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
                                                  info["cost_limit"], int(lengths[i]), ceilings[i]))
                 bar.update()
             returns[i], lengths[i] = 0.0, 0
-            ceilings[i] = ceiling(i)
+            # Solve the new episode only if it will be counted (envs past their quota keep playing).
+            ceilings[i] = ceiling(i) if len(finished[i]) < rounds else None
     bar.close()
     return [finished[i][k] for k in range(rounds) for i in range(n_envs)][:n_episodes]
