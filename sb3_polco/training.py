@@ -47,6 +47,8 @@ class TrainSettings:
     :param eval_episodes: test-split episodes of the final evaluation (paper: 5,000)
     :param algo_kwargs: algorithm hyperparameters (``n_steps``, ``target_kl``, ``gamma``, ...)
     :param policy_kwargs: extra policy arguments (ablation switches, sizes)
+    :param env_kwargs: extra :class:`~sb3_polco.envs.HazardWorldVecEnv` arguments for the training and test envs
+        (``n_walls``, ``gap_size`` for Lavawall, ...)
     :param out: the run folder
     """
 
@@ -64,6 +66,7 @@ class TrainSettings:
     eval_episodes: int = 1000
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
     out: str | None = None
 
     def check(self) -> None:
@@ -83,7 +86,7 @@ class TrainSettings:
             raise ValueError("ground_truth uses the env's M_C and h_C; do not also give an interpreter")
         if self.interpreter is not None and not Path(self.interpreter).is_file():
             raise FileNotFoundError(f"interpreter file {self.interpreter!r} not found")
-        for name in ("algo_kwargs", "policy_kwargs"):
+        for name in ("algo_kwargs", "policy_kwargs", "env_kwargs"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name} must be a mapping, got {type(getattr(self, name)).__name__}")
 
@@ -140,8 +143,9 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
         raise FileExistsError(f"{model_path} exists; pass --overwrite to train again")
     # Building the env reads and checks the text files before anything is written.
     env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=settings.seed, split="train",
-                            data_dir=settings.data_dir, text_source=settings.text_source)
-    HazardWorldVecEnv(settings.kind, 1, split="test", data_dir=settings.data_dir, text_source=settings.text_source)
+                            data_dir=settings.data_dir, text_source=settings.text_source, **settings.env_kwargs)
+    HazardWorldVecEnv(settings.kind, 1, split="test", data_dir=settings.data_dir, text_source=settings.text_source,
+                      **settings.env_kwargs)
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "run.json", asdict(settings))
     torch.manual_seed(settings.seed)
@@ -167,7 +171,8 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
 
     start = time.perf_counter()
     results = evaluate_vec(model, settings.kind, settings.eval_episodes, seed=10_000 + settings.seed, split="test",
-                           data_dir=settings.data_dir, text_source=settings.text_source, progress=progress)
+                           data_dir=settings.data_dir, text_source=settings.text_source, progress=progress,
+                           **settings.env_kwargs)
     timings["eval_s"] = time.perf_counter() - start
     summary = summarize(results)
     summary.update({"settings": asdict(settings), "timings": timings, "timesteps": model.num_timesteps})
