@@ -101,9 +101,10 @@ class TrainSettings:
 
 
 #: Defaults from the paper's Table 4 where they fit a short budget: γ 0.99, γ_C 1.0, GAE λ 0.95, λ_C 0.9,
-#: 10,000-step batches. δ is 0.01 rather than the paper's 1e-3, which needs 25M steps; the Fisher products use
-#: every 4th sample of the batch (they dominate the update time).
-DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "batch_size": 1000, "sub_sampling_factor": 4}
+#: 10,000-step batches. δ is 0.01 rather than the paper's 1e-3, which needs 25M steps. The policy gradients use the
+#: whole batch and the Fisher-vector products every 10th state (they dominate the update time; docs/PCPO.md).
+DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "batch_size": 1000,
+                       "sub_sampling_factor": 1, "fisher_sub_sampling_factor": 10}
 COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
 
 

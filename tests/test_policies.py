@@ -24,6 +24,11 @@ def n_params(module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
+def n_actor_params(policy) -> int:
+    parts = (policy.pi_features_extractor, policy.mlp_extractor.policy_net, policy.action_net)
+    return sum(p.numel() for p in {id(p): p for part in parts for p in part.parameters()}.values())
+
+
 @pytest.mark.parametrize("kind", ["budgetary", "sequential"])
 def test_polco_vec_env_observation(kind):
     interpreter = untrained_interpreter(kind)
@@ -96,8 +101,10 @@ def test_parameter_counts_within_ten_percent(data_dir):
     env = PolcoVecEnv(HazardWorldVecEnv("budgetary", 2, seed=0), interpreter)
     polco = PPO(PolcoPolicy, env, n_steps=8, batch_size=8, policy_kwargs=dict(interpreter=interpreter)).policy
     cf = PPO(ConstraintFusionPolicy, HazardWorldVecEnv("budgetary", 2, seed=0), n_steps=8, batch_size=8).policy
-    ratio = n_params(cf) / n_params(polco)
-    assert 0.9 <= ratio <= 1.1, (n_params(cf), n_params(polco))
+    # The policy networks (features -> action logits); each critic has its own copy of the body.
+    ratio = n_actor_params(cf) / n_actor_params(polco)
+    assert 0.9 <= ratio <= 1.1, (n_actor_params(cf), n_actor_params(polco))
+    assert not polco.share_features_extractor and not cf.share_features_extractor
 
 
 def test_ablation_switches_change_their_input():

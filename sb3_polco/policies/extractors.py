@@ -86,7 +86,9 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
         self.budget_clip, self.mask_threshold = budget_clip, mask_threshold
         self.env_embedding = nn.Embedding(MAX_OBJECT_ID + 1, embed_dim)
         self.cnn, flat = _view_cnn(embed_dim + 2, tuple(cnn_channels))
-        self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim), nn.ReLU())
+        # No ReLU on the small output vector: with one, most of its 5 units die and the critics fit nothing
+        # (docs/POLICIES.md, "The network").
+        self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim))
         self.threshold_embedding = nn.Sequential(nn.Linear(1, threshold_dim), nn.ReLU()) if use_threshold_embedding else None
 
     def masks(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -165,7 +167,9 @@ class ConstraintFusionExtractor(BaseFeaturesExtractor):
         self.text_proj = nn.Linear(text_hidden, text_dim)
         self.env_embedding = nn.Embedding(MAX_OBJECT_ID + 1, embed_dim)
         self.cnn, flat = _view_cnn(embed_dim, tuple(cnn_channels))
-        self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim), nn.ReLU())
+        # No ReLU on the small output vector: with one, most of its 5 units die and the critics fit nothing
+        # (docs/POLICIES.md, "The network").
+        self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim))
 
     def text_vector(self, mission: torch.Tensor) -> torch.Tensor:
         ids = mission.long()

@@ -48,8 +48,14 @@ def interpreter_spec(interpreter: ConstraintInterpreter | None) -> dict | None:
 class PolcoPolicy(CostMultiInputActorCriticPolicy):
     """POLCO's policy (Yang et al. 2021, "Safe Reinforcement Learning with Natural Language Constraints", Fig. 2/7):
     the constraint interpreter's M̂_C and ĥ_C, the cost budget mask M̂_B = M̂_C·(Ĉ_tot − ĥ_C) and the view
-    feed :class:`~sb3_polco.policies.extractors.PolcoFeaturesExtractor`; actor, reward critic and cost critic
-    share its features.
+    feed :class:`~sb3_polco.policies.extractors.PolcoFeaturesExtractor`, whose features feed the actor and
+    the two critics (reward and cost).
+
+    By default the critics read their own copy of that network (``share_features_extractor=False``; the
+    interpreter itself is one module): TRPO's critic step may not move layers the actor uses, since the policy
+    step owns them (they must stay inside the trust region), so with shared layers the critics only fit a head on
+    the actor's 10 features. Measured on Budgetary, the reward critic's explained variance then stayed near 0
+    over 200k steps (docs/POLICIES.md). ``share_features_extractor=True`` restores the paper's shared body.
 
     The running state a feed-forward policy cannot hold (Ĉ_tot, the own cell, the sequential memory) travels
     in the observation: :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` adds it at every env step
@@ -94,6 +100,7 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
                                   use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
                                   extractor_kwargs=extractor_kwargs)
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
+        kwargs.setdefault("share_features_extractor", False)  # see the class docstring
         kwargs["features_extractor_class"] = PolcoFeaturesExtractor
         kwargs["features_extractor_kwargs"] = dict(
             interpreter=module, freeze_interpreter=freeze_interpreter, use_mask=use_mask,
@@ -157,6 +164,7 @@ class ConstraintFusionPolicy(CostMultiInputActorCriticPolicy):
     def __init__(self, observation_space: gym.spaces.Dict, action_space: gym.spaces.Space, lr_schedule: Schedule,
                  extractor_kwargs: dict[str, Any] | None = None, **kwargs: Any):
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
+        kwargs.setdefault("share_features_extractor", False)  # as PolcoPolicy (see its docstring)
         kwargs["features_extractor_class"] = ConstraintFusionExtractor
         kwargs["features_extractor_kwargs"] = dict(extractor_kwargs or {})
         self.extractor_kwargs = extractor_kwargs

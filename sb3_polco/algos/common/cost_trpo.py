@@ -407,6 +407,26 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             )
         return actor_params, flat_objective_grads, grad_kl
 
+    def _objective_gradients(self, objectives: Sequence[th.Tensor]) -> tuple[list[nn.Parameter], list[th.Tensor]]:
+        """
+        Flat gradients of several surrogate objectives w.r.t. the actor parameters, without the KL's graph.
+
+        The actor parameters are the trainable ones the first objective (the reward surrogate, a function of the
+        action distribution) depends on: frozen parameters and critic-only ones are left out, as in
+        :meth:`_actor_gradients`.
+
+        :param objectives: scalar surrogate objectives, the first one depending on every actor parameter
+        :return: actor parameters, one flat gradient per objective
+        """
+        trainable = [param for param in self.policy.parameters() if param.requires_grad]
+        first = th.autograd.grad(objectives[0], trainable, retain_graph=True, allow_unused=True)
+        actor_params = [param for param, grad in zip(trainable, first, strict=True) if grad is not None]
+        flat = [th.cat([grad.reshape(-1) for grad in first if grad is not None])]
+        for objective in objectives[1:]:
+            grads = th.autograd.grad(objective, actor_params, retain_graph=True, allow_unused=True)
+            flat.append(th.cat([(th.zeros_like(p) if g is None else g).reshape(-1) for p, g in zip(actor_params, grads)]))
+        return actor_params, flat
+
     def _compute_actor_grad(
         self, kl_div: th.Tensor, policy_objective: th.Tensor
     ) -> tuple[list[nn.Parameter], th.Tensor, th.Tensor, list[tuple[int, ...]]]:

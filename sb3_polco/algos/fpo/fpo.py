@@ -46,6 +46,7 @@ class FPO(TRPO):
     :param normalize_advantage: whether to normalize the advantage
     :param target_kl: trust region δ
     :param sub_sampling_factor: sub-sample the batch to make computation faster
+    :param fisher_sub_sampling_factor: average the Fisher matrix over every k-th state of the policy batch only
     :param cost_limit: per-episode cost limit for the violation metric, or ``None`` to read it from the infos
     :param cost_gamma: discount factor for costs (cost critic and returns; logging only for FPO)
     :param cost_gae_lambda: GAE λ for costs
@@ -85,6 +86,7 @@ class FPO(TRPO):
         normalize_advantage: bool = True,
         target_kl: float = 0.01,
         sub_sampling_factor: int = 1,
+        fisher_sub_sampling_factor: int = 1,
         cost_limit: float | None = None,
         cost_gamma: float = 1.0,
         cost_gae_lambda: float = 0.9,
@@ -122,6 +124,7 @@ class FPO(TRPO):
             normalize_advantage=normalize_advantage,
             target_kl=target_kl,
             sub_sampling_factor=sub_sampling_factor,
+            fisher_sub_sampling_factor=fisher_sub_sampling_factor,
             cost_limit=cost_limit,
             cost_gamma=cost_gamma,
             cost_gae_lambda=cost_gae_lambda,

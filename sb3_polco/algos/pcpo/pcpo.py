@@ -19,9 +19,19 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_polco.algos.common.buffers import CostRolloutBufferSamples
 from sb3_polco.algos.common.cost_trpo import CostTRPO
+from sb3_polco.algos.common.fisher import categorical_fisher_product, has_closed_form
 from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection, limit_recovery, pcpo_step
 
 SelfPCPO = TypeVar("SelfPCPO", bound="PCPO")
+
+
+def _every(observations: th.Tensor | dict[str, th.Tensor], k: int) -> th.Tensor | dict[str, th.Tensor]:
+    """Every k-th sample of a batch of (Dict) observations."""
+    if k <= 1:
+        return observations
+    if isinstance(observations, dict):
+        return {key: obs[::k] for key, obs in observations.items()}
+    return observations[::k]
 
 
 class PCPO(CostTRPO):
@@ -75,6 +85,8 @@ class PCPO(CostTRPO):
     :param normalize_advantage: whether to normalize the reward advantages
     :param target_kl: trust region δ (max KL of the reward step)
     :param sub_sampling_factor: sub-sample the batch for the policy step (not the critics) to make it faster
+    :param fisher_sub_sampling_factor: average the Fisher matrix over every k-th state of the (sub-sampled) policy
+        batch only; the gradients and the line search keep the whole policy batch
     :param cost_limit: per-episode cost limit h, or ``None`` to read each episode's limit from
         ``info[cost_limit_info_key]``
     :param projection: ``"kl"`` (project in the Fisher norm, L = H) or ``"l2"`` (Euclidean, L = I)
@@ -120,6 +132,7 @@ class PCPO(CostTRPO):
         normalize_advantage: bool = True,
         target_kl: float = 0.01,
         sub_sampling_factor: int = 1,
+        fisher_sub_sampling_factor: int = 1,
         cost_limit: float | None = None,
         projection: Projection = "kl",
         recovery_kl_factor: float | None = 10.0,
@@ -176,6 +189,9 @@ class PCPO(CostTRPO):
             device=device,
             _init_setup_model=False,
         )
+        if not isinstance(fisher_sub_sampling_factor, int) or fisher_sub_sampling_factor < 1:
+            raise ValueError(f"fisher_sub_sampling_factor must be a positive integer, got {fisher_sub_sampling_factor!r}")
+        self.fisher_sub_sampling_factor = fisher_sub_sampling_factor
         self.projection = projection
         self.recovery_kl_factor = recovery_kl_factor
         if _init_setup_model:
@@ -218,10 +234,24 @@ class PCPO(CostTRPO):
             cost_advantages, b = th.zeros_like(cost_advantages), -1.0
         reward_surrogate = (advantages * ratio).mean()
         cost_surrogate = episode_length * (cost_advantages * ratio).mean()
-        kl_div = kl_divergence(distribution, old_distribution).mean()
+        objectives = [reward_surrogate, cost_surrogate]
 
-        actor_params, (g, a), grad_kl = self._actor_gradients(kl_div, [reward_surrogate, cost_surrogate])
-        fisher_product = partial(self.hessian_vector_product, actor_params, grad_kl)
+        # The Fisher matrix is averaged over every k-th state of the policy batch: the products with it are most of
+        # the update's time, and a smaller sample suffices for the curvature (Schulman et al. use 10%).
+        fisher_observations = _every(data.observations, self.fisher_sub_sampling_factor)
+        if has_closed_form(self.policy):
+            # Categorical actions: H v = Jᵀ diag(π) J v, no second-order graph (sb3_polco/algos/common/fisher.py).
+            actor_params, (g, a) = self._objective_gradients(objectives)
+            fisher_product = categorical_fisher_product(self.policy, actor_params, fisher_observations, self.cg_damping)
+        else:
+            # Other distributions: TRPO's Hessian of the mean KL, by a double backward pass.
+            fisher_kl = kl_divergence(distribution, old_distribution).mean()
+            if self.fisher_sub_sampling_factor > 1:
+                with th.no_grad():
+                    old_fisher_distribution = copy.copy(self.policy.get_distribution(fisher_observations))
+                fisher_kl = kl_divergence(self.policy.get_distribution(fisher_observations), old_fisher_distribution).mean()
+            actor_params, (g, a), grad_kl = self._actor_gradients(fisher_kl, objectives)
+            fisher_product = partial(self.hessian_vector_product, actor_params, grad_kl)
         solve_fisher = partial(conjugate_gradient_solver, fisher_product, max_iter=self.cg_max_steps)
         direction = pcpo_step(g, a, b, self.target_kl, fisher_product, solve_fisher, projection=self.projection)
         if self.recovery_kl_factor is not None:
@@ -266,12 +296,7 @@ class PCPO(CostTRPO):
         k = self.sub_sampling_factor
         if k <= 1:
             return data
-        observations = (
-            {key: obs[::k] for key, obs in data.observations.items()}
-            if isinstance(data.observations, dict)
-            else data.observations[::k]
-        )
-        return CostRolloutBufferSamples(observations, *(tensor[::k] for tensor in data[1:]))
+        return CostRolloutBufferSamples(_every(data.observations, k), *(tensor[::k] for tensor in data[1:]))
 
     def _line_search(
         self,
