@@ -165,8 +165,11 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     algo_kwargs.update(settings.algo_kwargs)
     model = algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
                                       tensorboard_log=str(out / "tb"), **algo_kwargs)
+    from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
+
     start = time.perf_counter()
-    model.learn(settings.timesteps, progress_bar=progress, tb_log_name=settings.run_name)
+    model.learn(settings.timesteps, progress_bar=progress, tb_log_name=settings.run_name,
+                callback=HyperparameterSummaryCallback(settings=settings))
     timings["train_s"] = time.perf_counter() - start
     _save_model_atomically(model, model_path)
 
