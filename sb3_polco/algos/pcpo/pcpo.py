@@ -352,15 +352,25 @@ class PCPO(CostTRPO):
 
     def _train_critics(self, actor_params: list[nn.Parameter]) -> tuple[float, float]:
         """
-        TRPO's critic regression with a cost term: ``MSE(V, returns) + MSE(V_C, cost returns)``.
+        TRPO's critic regression with a cost term, each loss divided by the variance of its targets in this
+        rollout: ``MSE(V, returns) / Var(returns) + MSE(V_C, cost returns) / Var(cost returns)``.
+
+        What differs from the plain sum: the two critics share a body, and episode costs (γ_C = 1, tens per
+        episode in Hazard World) dwarf the sparse rewards, so an unweighted sum trains the shared layers for the cost
+        alone. Divided by their variances both losses are 1 − explained variance, and weigh the same. On one
+        Budgetary rollout, 30 critic epochs reached a reward explained variance of 0.43 with the sum and 0.77 so
+        (cost: 0.71 and 0.68; docs/PCPO.md).
 
         :param actor_params: parameters of the policy step, whose gradients are dropped (shared layers must stay
             inside the trust region)
-        :return: mean reward and cost value losses
+        :return: mean reward and cost value losses (plain MSE)
         """
+        buffer = self.rollout_buffer
+        value_scale = 1.0 / max(float(np.var(buffer.returns)), 1e-8)
+        cost_scale = 1.0 / max(float(np.var(buffer.cost_returns)), 1e-8)  # type: ignore[attr-defined]
         value_losses, cost_value_losses = [], []
         for _ in range(self.n_critic_updates):
-            for batch in self.rollout_buffer.get(self.batch_size):
+            for batch in buffer.get(self.batch_size):
                 values, cost_values = self.policy.predict_values_and_costs(batch.observations)
                 value_loss = F.mse_loss(batch.returns, values.flatten())
                 cost_value_loss = F.mse_loss(batch.cost_returns, cost_values.flatten())  # type: ignore[attr-defined]
@@ -368,7 +378,7 @@ class PCPO(CostTRPO):
                 cost_value_losses.append(cost_value_loss.item())
 
                 self.policy.optimizer.zero_grad()
-                (value_loss + cost_value_loss).backward()
+                (value_scale * value_loss + cost_scale * cost_value_loss).backward()
                 for param in actor_params:
                     param.grad = None
                 self.policy.optimizer.step()
