@@ -7,12 +7,15 @@ Each subcommand lives in a small ``_cmd_*`` function; heavy imports happen insid
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 
 from sb3_polco.envs.constraint import KINDS
 from sb3_polco.envs.registration import ENV_IDS
 from sb3_polco.interpreter.commands import register as register_interpreter_commands
+from sb3_polco.plots.commands import register as register_plot_commands
+from sb3_polco.reproduce.commands import register as register_reproduce_commands
 
 ENV_CHOICES = tuple(ENV_IDS)
 
@@ -84,18 +87,45 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the ``polco train`` options that are TrainSettings fields (same names); one given overrides the config file
+_TRAIN_OPTIONS = ("env", "algo", "policy", "timesteps", "n_envs", "seed", "data_dir", "text_source", "interpreter",
+                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out")
+
+
+def _train_settings(args: argparse.Namespace):
+    """TrainSettings from the defaults, then ``--config FILE`` (and ``--hyperparams``), then the options given."""
+    from sb3_polco import zoo_config
+    from sb3_polco.training import TrainSettings
+
+    given = {name: getattr(args, name) for name in _TRAIN_OPTIONS if getattr(args, name) is not None}
+    overrides = zoo_config.parse_hyperparams(args.hyperparams or [])
+    if "policy" in given:
+        overrides["policy"] = given.pop("policy")  # checked with the entry: its policy_kwargs must fit the policy
+    if args.config:
+        env = given.pop("env", None) or zoo_config.default_env(args.config)
+        values = zoo_config.load_train_kwargs(args.config, env, given.pop("algo", None), overrides)
+    else:
+        env, algo = given.pop("env", TrainSettings.env), given.pop("algo", TrainSettings.algo)
+        values = zoo_config.to_train_kwargs(
+            zoo_config.check_entry(overrides, env, algo, where=lambda key: "--hyperparams"))
+    # --ground-truth and --interpreter replace whichever of the two the file chose.
+    if given.get("ground_truth"):
+        values.pop("interpreter", None)
+    if given.get("interpreter") is not None:
+        values["ground_truth"] = False
+    return TrainSettings(**{**values, **given})
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from sb3_polco.evaluation import format_summary
-    from sb3_polco.training import TrainSettings, train
+    from sb3_polco.training import train
 
-    settings = TrainSettings(
-        env=args.env, algo=args.algo, policy=args.policy, timesteps=args.timesteps, n_envs=args.n_envs,
-        seed=args.seed, data_dir=args.data_dir, text_source=args.text_source, interpreter=args.interpreter,
-        ground_truth=args.ground_truth, pretrain_trajectories=args.pretrain_trajectories,
-        eval_episodes=args.eval_episodes, out=args.out,
-    )
-    summary = train(settings, overwrite=args.overwrite, progress=not args.json,
-                    log=(lambda message: print(message, file=sys.stderr)))
+    settings = _train_settings(args)
+    log = functools.partial(print, file=sys.stderr)
+    if args.config:
+        log(f"{args.config} [{settings.env}]: {settings.algo} with {settings.policy}, {settings.timesteps} steps, "
+            f"{settings.n_envs} envs, {settings.algo_kwargs}")
+    summary = train(settings, overwrite=args.overwrite, progress=not args.json, log=log)
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
         return 0
@@ -137,6 +167,50 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_train_parser(sub) -> None:
+    train = sub.add_parser(
+        "train", help="train an agent (pre-trains the interpreter if none is given)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="POLCO by default: pre-train the constraint interpreter (Stage 1), train PolcoPolicy with PCPO\n"
+                    "on the batched VecEnv (Stage 2), evaluate on the test split.\n"
+                    "Writes OUT/{interpreter.pt,model.zip,tb/,eval.json,run.json}.",
+        epilog="With --config FILE (an rl-zoo style yaml, e.g. zoo_configs/pcpo.yml) the settings come from the file's "
+               "entry for --env:\n"
+               "n_envs, n_timesteps, policy, policy_kwargs (interpreter: pretrained:<kind>[:<trajectories>] pre-trains "
+               "one here,\na file path uses it, ground_truth: true), env_kwargs, and the algorithm's hyperparameters. "
+               "Precedence:\nthe defaults shown < the file < --hyperparams < options given on the command line "
+               "(e.g. --timesteps, --n-envs,\n--ground-truth). --env defaults to the file's only entry, else "
+               "HazardWorld-Budgetary-v0; --algo to the file's name\n(pcpo.yml, trpo_cf.yml -> trpo, ...). See "
+               "docs/ZOO.md.\n\n"
+               "  polco train --config zoo_configs/pcpo.yml --env HazardWorld-Relational-v0 --data-dir ../shared/hazardworld")
+    # Defaults are None so that an option given can be told from one left out; TrainSettings holds the real ones.
+    train.add_argument("--config", default=None, metavar="FILE",
+                       help="rl-zoo style yaml of hyperparameters (zoo_configs/*.yml); options given override it")
+    train.add_argument("--env", default=None, choices=ENV_CHOICES,
+                       help="environment id (default: HazardWorld-Budgetary-v0, or the config's only entry)")
+    train.add_argument("--data-dir", default=None,
+                       help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
+    train.add_argument("--text-source", default=None, choices=("auto", "crowd", "synthetic"), help="(default: auto)")
+    train.add_argument("--seed", type=int, default=None, help="(default: 0)")
+    train.add_argument("--algo", default=None, choices=("pcpo", "trpo", "fpo"),
+                       help="(default: pcpo, or from the config's file name)")
+    train.add_argument("--policy", default=None, choices=("PolcoPolicy", "CFPolicy"), help="(default: PolcoPolicy)")
+    train.add_argument("--ground-truth", action="store_true", default=None, help="PolcoPolicy on the true M_C and h_C")
+    train.add_argument("--interpreter", default=None, help="a file from `polco pretrain` (default: pre-train one)")
+    train.add_argument("--timesteps", type=positive_int, default=None, help="env steps (default: 200000)")
+    train.add_argument("--n-envs", type=positive_int, default=None, help="parallel envs (default: 50)")
+    train.add_argument("--hyperparams", nargs="+", default=None, metavar="KEY:VALUE",
+                       help="override config keys, e.g. n_steps:20 target_kl:0.02 (values are YAML; like rl-zoo's "
+                            "-params)")
+    train.add_argument("--pretrain-trajectories", type=positive_int, default=None,
+                       help="Stage-1 budget when pre-training here (default: 5000)")
+    train.add_argument("--eval-episodes", type=positive_int, default=None, help="(default: 1000)")
+    train.add_argument("--out", default=None, help="run folder (default: runs/<env>-<algo>-<policy>-s<seed>)")
+    train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
+    train.add_argument("--json", action="store_true")
+    train.set_defaults(func=_cmd_train)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="polco", description="Safe RL with natural-language constraints (POLCO)")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -150,23 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument("--json", action="store_true", help="print machine-readable JSON")
     rollout.set_defaults(func=_cmd_rollout)
 
-    train = sub.add_parser("train", help="train an agent (pre-trains the interpreter if none is given)",
-                           description="POLCO by default: pre-train the constraint interpreter (Stage 1), train "
-                                       "PolcoPolicy with PCPO on the batched VecEnv (Stage 2), evaluate on the test "
-                                       "split. Writes OUT/{interpreter.pt,model.zip,tb/,eval.json}.")
-    _add_env_args(train, split=False)  # trains on the train split, evaluates on the test split
-    train.add_argument("--algo", default="pcpo", choices=("pcpo", "trpo", "fpo"))
-    train.add_argument("--policy", default="PolcoPolicy", choices=("PolcoPolicy", "CFPolicy"))
-    train.add_argument("--ground-truth", action="store_true", help="PolcoPolicy on the true M_C and h_C")
-    train.add_argument("--interpreter", default=None, help="a file from `polco pretrain` (default: pre-train one)")
-    train.add_argument("--timesteps", type=positive_int, default=200_000)
-    train.add_argument("--n-envs", type=positive_int, default=50)
-    train.add_argument("--pretrain-trajectories", type=positive_int, default=5000)
-    train.add_argument("--eval-episodes", type=positive_int, default=1000)
-    train.add_argument("--out", default=None, help="run folder (default: runs/<env>-<algo>-<policy>-s<seed>)")
-    train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
-    train.add_argument("--json", action="store_true")
-    train.set_defaults(func=_cmd_train)
+    _add_train_parser(sub)
 
     evaluate = sub.add_parser("evaluate", help="J_R, Δ_C, Δ_RC of a model or a built-in agent, with the oracle ceiling",
                               description="Evaluate on freshly generated maps with texts of the chosen split "
@@ -186,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(func=_cmd_evaluate)
 
     register_interpreter_commands(sub)
+    register_reproduce_commands(sub)
+    register_plot_commands(sub)
 
     bench = sub.add_parser("bench", help="speed benchmarks (target: env)")
     bench.add_argument("target", choices=("env",))

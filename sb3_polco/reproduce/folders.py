@@ -1,0 +1,183 @@
+"""The results folder ``OUT``: what is in it, what each job's folder says about the job, and the lock.
+
+Layout (everything in it is written by the runner)::
+
+    OUT/.lock                          held while an invocation runs
+    OUT/interpreters/<kind>.pt         Stage 1, shared by every table of OUT
+    OUT/<table>/results.json, results.md
+    OUT/<table>/<slug>-s<seed>/        one job: eval.json (its end mark), job.json, ... (see execute.py)
+    OUT/<table>/<slug>-s<seed>.incomplete-<n>/   a crashed or killed job, moved aside and redone
+
+A job folder without ``eval.json`` is half-finished: it is renamed aside, never deleted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import re
+from pathlib import Path
+
+from sb3_polco.envs.constraint import KINDS
+from sb3_polco.reproduce.execute import EVAL_FILE
+from sb3_polco.reproduce.jobs import INTERPRETERS, Job, Pretraining
+from sb3_polco.reproduce.tables import TABLES, Table
+
+LOCK = ".lock"
+RESULTS = ("results.json", "results.md")
+STAGING_PREFIX = ".staging-"
+_TEMP = re.compile(r"^\..+\.tmp$")  # atomic writes in progress (utils.atomic_write_bytes, save_interpreter)
+
+NEW, DONE, EVALUATE, INCOMPLETE = "new", "done", "evaluate", "incomplete"
+
+
+def _foreign(path: Path, expected: str) -> ValueError:
+    return ValueError(f"{path}: not written by `polco reproduce`; {expected}. Move it away or choose another --out")
+
+
+def check_contents(out: Path, table: Table) -> None:
+    """Raise ``ValueError`` naming the first entry of ``OUT``, ``OUT/interpreters`` or ``OUT/<table>`` that
+    the runner does not write (so a mistyped ``--out`` never mixes runs into someone's folder)."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ValueError(f"--out {out}: is a file; expected a folder")
+    for entry in sorted(out.iterdir()):
+        if entry.name == LOCK or (entry.is_dir() and entry.name in (*TABLES, INTERPRETERS)):
+            continue
+        raise _foreign(entry, f"{out} holds only {INTERPRETERS}/, {LOCK} and one folder per table "
+                              f"({', '.join(TABLES)})")
+    interpreters = out / INTERPRETERS
+    if interpreters.is_dir():
+        for entry in sorted(interpreters.iterdir()):
+            if entry.is_file() and (entry.name in {f"{kind}.pt" for kind in KINDS} or _TEMP.match(entry.name)):
+                continue
+            if entry.is_dir() and entry.name.startswith(STAGING_PREFIX):
+                continue
+            raise _foreign(entry, f"{interpreters} holds only <kind>.pt files ({', '.join(KINDS)})")
+    folder = out / table.name
+    if folder.is_dir():
+        run = re.compile(rf"^({'|'.join(map(re.escape, table.slugs))})-s\d+(\.incomplete-\d+)?$")
+        for entry in sorted(folder.iterdir()):
+            if entry.is_file() and (entry.name in RESULTS or _TEMP.match(entry.name)):
+                continue
+            if entry.is_dir() and (run.match(entry.name) or entry.name.startswith(STAGING_PREFIX)):
+                continue
+            raise _foreign(entry, f"{folder} holds only {' and '.join(RESULTS)} and run folders named "
+                                  f"<method>-s<seed> with method one of {', '.join(table.slugs)} (e.g. "
+                                  f"{table.slugs[0]}-s0)")
+
+
+def job_state(out: Path, job: Job) -> str:
+    """``new`` (no folder), ``done``, ``evaluate`` (trained, the table's own evaluation missing) or
+    ``incomplete`` (a folder without ``eval.json``: the job crashed or was killed)."""
+    folder = out / job.folder
+    if not folder.exists():
+        return NEW
+    if not (folder / EVAL_FILE).is_file():
+        return INCOMPLETE
+    if job.evaluation_file and not (folder / job.evaluation_file).is_file():
+        return EVALUATE
+    return DONE
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path}: not readable as JSON ({error}); move its folder away to redo the run") from None
+
+
+def check_recorded(out: Path, job: Job) -> None:
+    """A finished job is read back, never redone: raise ``ValueError`` if it ran with other settings than
+    this invocation asks for (``--timesteps``, ``--eval-episodes``, texts, ...)."""
+    folder = out / job.folder
+    pairs = [(folder / EVAL_FILE, job.settings)]
+    if job.evaluation_file and (folder / job.evaluation_file).is_file():
+        pairs.append((folder / job.evaluation_file, job.evaluation))
+    for path, requested in pairs:
+        recorded = _read_json(path).get("settings", {})
+        for key, value in requested.items():
+            if recorded.get(key) != value:
+                raise ValueError(
+                    f"{path} was written with {key}={recorded.get(key)!r}, but this invocation asks for "
+                    f"{key}={value!r}; a finished run is never redone: use the same options, another --out, or "
+                    f"move {folder} away to redo it"
+                )
+
+
+def check_interpreter(out: Path, pretraining: Pretraining) -> None:
+    """A cached ``OUT/interpreters/<kind>.pt`` must come from the Stage-1 settings asked for now."""
+    from sb3_polco.interpreter.io import read_payload
+    from sb3_polco.interpreter.pretrain import DEFAULT_EPOCHS
+    from sb3_polco.text import make_text_source
+
+    path = out / pretraining.path
+    info = read_payload(path).get("info", {})
+    recorded = info.get("settings", {})
+    requested = dict(pretraining.settings)
+    requested["epochs"] = requested["epochs"] or DEFAULT_EPOCHS[pretraining.kind]
+    for key, value in requested.items():
+        if recorded.get(key) != value:
+            raise ValueError(f"{path} was pre-trained with {key}={recorded.get(key)!r}, but this invocation asks "
+                             f"for {key}={value!r}; use the same Stage-1 options or another --out")
+    source = type(make_text_source(pretraining.kind, "train", data_dir=pretraining.data_dir,
+                                   source=pretraining.text_source)).__name__
+    if info.get("text_source") != source:
+        raise ValueError(f"{path} was pre-trained on {info.get('text_source')} texts, but this invocation uses "
+                         f"{source}; use the same texts or another --out")
+
+
+def move_aside(out: Path, job: Job) -> Path:
+    """Rename a half-finished job folder to ``<name>.incomplete-<n>`` (the first free n) and return it."""
+    folder = out / job.folder
+    n = 1
+    while (aside := folder.with_name(f"{folder.name}.incomplete-{n}")).exists():
+        n += 1
+    folder.rename(aside)
+    return aside
+
+
+def _alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ProcessLookupError, ValueError, TypeError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def lock(out: Path):
+    """Hold ``OUT/.lock`` while running: two invocations on one folder would redo each other's jobs.
+
+    A lock left by a dead process of this host is taken over; one from another host must be removed by hand.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK
+    me = {"host": platform.node(), "pid": os.getpid()}
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            break
+        except FileExistsError:
+            try:
+                holder = json.loads(path.read_text() or "{}")
+            except (OSError, ValueError):
+                holder = {}
+            if holder.get("host") == me["host"] and not _alive(holder.get("pid")):
+                path.unlink(missing_ok=True)  # its process is gone
+                continue
+            raise FileExistsError(f"{out} is in use by another `polco reproduce` (pid {holder.get('pid')} on "
+                                  f"{holder.get('host')}); wait for it, or delete {path} if it is gone") from None
+    else:
+        raise FileExistsError(f"could not take {path}")
+    with os.fdopen(fd, "w") as handle:
+        json.dump(me, handle)
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)

@@ -1,0 +1,283 @@
+"""A thin launcher that runs `rl-zoo <https://github.com/DLR-RM/rl-baselines3-zoo>`_ (``rl_zoo3``) on sb3_polco.
+
+::
+
+    python -m sb3_polco.zoo train --algo pcpo --env HazardWorld-Budgetary-v0 -conf zoo_configs/pcpo.yml
+    python -m sb3_polco.zoo enjoy --algo pcpo --env HazardWorld-Budgetary-v0 -f logs --no-render -n 2000
+    python -m sb3_polco.zoo plot --algo pcpo --env HazardWorld-Budgetary-v0 -f logs
+
+rl-zoo has no plugin hook for algorithms, so :func:`register_algos` adds sb3_polco's to ``rl_zoo3.ALGOS`` (the
+dict that rl-zoo's ``train``, ``enjoy`` and ``ExperimentManager`` all read), and each subcommand then runs
+rl-zoo's own entry point with the remaining arguments unchanged (``train``: ``rl_zoo3.train.train``, ``enjoy``:
+``rl_zoo3.enjoy.enjoy``, ``plot``: ``rl_zoo3.plots.plot_train``; ``all_plots`` and ``plot_from_file`` as
+well). The names registered (:data:`~sb3_polco.zoo_config.FILE_ALGOS`) are those of the config files:
+
+============  ======================  ================
+``--algo``    class                   paper
+============  ======================  ================
+``pcpo``      :class:`sb3_polco.PCPO`  POLCO (PolcoPolicy)
+``trpo``      :class:`sb3_polco.TRPO`  PN w/ TRPO
+``fpo``       :class:`sb3_polco.FPO`   PN w/ FPO
+``pcpo_cf``   :class:`sb3_polco.PCPO`  CF w/ PCPO
+``trpo_cf``   :class:`sb3_polco.TRPO`  CF w/ TRPO
+============  ======================  ================
+
+``pcpo_cf`` and ``trpo_cf`` are the same classes under names of their own, so that the CF runs get their own
+``logs/<algo>/`` folders and curves in rl-zoo's plots. Note that ``trpo`` **replaces** rl-zoo's ``trpo``
+(sb3-contrib's TRPO) in the launcher's process: sb3_polco's TRPO is PCPO with the projection switched off, which
+also logs the cost metrics, takes ``"PolcoPolicy"`` and runs rl-zoo's own ``MlpPolicy`` TRPO configs.
+
+Before ``train`` hands over to rl-zoo, the launcher
+
+- takes ``zoo_configs/<algo>.yml`` of this checkout when no ``-conf`` is given;
+- checks the entry of ``--env`` (:func:`sb3_polco.zoo_config.check_entry`; errors name file, key and value);
+- resolves the interpreter placeholder ``policy_kwargs.interpreter: pretrained:<kind>[:<trajectories>]`` to a
+  pre-trained file (:func:`pretrained_interpreter`: Stage 1 once per kind, budget and training texts, kept in
+  :func:`cache_dir`) and gives rl-zoo a copy of the config file with the path filled in (written next to the
+  cached interpreters; rl-zoo saves that in the run's ``config.yml``).
+
+rl-zoo's evaluation env is a plain ``DummyVecEnv`` of Hazard World: PolcoPolicy's ``predict`` carries the
+interpreter's state itself there, while a ``ground_truth: true`` policy cannot (it reads M_C from the info), so
+train those with ``--eval-freq -1``. Hyperparameter search (``-optimize``) has no sampler for these algorithms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_polco.zoo_config import (
+    FILE_ALGOS,
+    PretrainedInterpreter,
+    ZooConfigError,
+    check_entry,
+    config_entry,
+    entry_name,
+    read_config_file,
+)
+
+#: the config files shipped with this checkout (``zoo_configs/`` beside the package)
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
+
+#: Stage-1 budget of ``pretrained:<kind>`` without ``:<trajectories>`` (paper: 5,000 random trajectories)
+DEFAULT_TRAJECTORIES = 5000
+
+_INSTALL_HINT = "rl-zoo is not installed: pip install 'sb3_polco[zoo]' (or pip install rl_zoo3)"
+
+
+def _rl_zoo():
+    """``rl_zoo3``, or an ``ImportError`` naming the ``zoo`` extra."""
+    try:
+        import rl_zoo3
+    except ModuleNotFoundError as err:
+        if err.name is not None and err.name.split(".")[0] == "rl_zoo3":
+            raise ImportError(_INSTALL_HINT) from err
+        raise
+    return rl_zoo3
+
+
+def register_algos() -> dict[str, type]:
+    """Add sb3_polco's algorithms to ``rl_zoo3.ALGOS`` (replacing rl-zoo's ``trpo``); returns what was added.
+
+    Also imports :mod:`sb3_polco`, which registers the Hazard World envs and the ``PolcoPolicy`` / ``CFPolicy``
+    names that rl-zoo passes to the algorithms.
+    """
+    rl_zoo3 = _rl_zoo()
+    from sb3_polco.training import algorithm_class
+
+    added = {name: algorithm_class(algo) for name, algo in FILE_ALGOS.items()}
+    # rl_zoo3.ALGOS is rl_zoo3.utils.ALGOS, the one dict train.py, enjoy.py and exp_manager.py import.
+    rl_zoo3.ALGOS.update(added)
+    return added
+
+
+def cache_dir() -> Path:
+    """Where the launcher keeps pre-trained interpreters: ``$POLCO_CACHE_DIR``, else ``$XDG_CACHE_HOME/sb3_polco``,
+    else ``~/.cache/sb3_polco``."""
+    if os.environ.get("POLCO_CACHE_DIR"):
+        return Path(os.environ["POLCO_CACHE_DIR"]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base).expanduser() / "sb3_polco"
+
+
+def _texts_digest(source) -> str:
+    """A digest of every text a source serves: the cache key of the interpreter trained on them."""
+    texts = {key: source.texts(key) for key in source.keys}
+    data = json.dumps({"source": type(source).__name__, "kind": source.kind, "texts": texts}, sort_keys=True)
+    return hashlib.sha256(data.encode()).hexdigest()[:12]
+
+
+def pretrained_interpreter(
+    kind: str,
+    trajectories: int = DEFAULT_TRAJECTORIES,
+    data_dir: str | None = None,
+    text_source: str = "auto",
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> Path:
+    """A Stage-1 interpreter file for ``kind``, pre-trained (seed 0) on the train-split texts the env will use, the
+    first time it is asked for, and cached in ``cache_dir()/interpreters/<kind>-n<trajectories>-s0-<texts>.pt``.
+
+    The training texts are part of the name (a digest of all of them), so crowd-sourced and synthetic texts,
+    or another data folder, never share a file. Every seed of a method uses the same interpreter, as in the paper.
+
+    :param kind: constraint kind
+    :param trajectories: random-policy trajectories of Stage 1
+    :param data_dir: the crowd-sourced texts (else ``$POLCO_DATA_DIR``, else the synthetic ones)
+    :param text_source: "auto", "crowd" or "synthetic"
+    :param progress: show Stage 1's progress bar
+    :param log: where to say what happens
+    """
+    from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+    from sb3_polco.text import make_text_source
+
+    source = make_text_source(kind, "train", data_dir=data_dir, source=text_source)
+    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0-{_texts_digest(source)}.pt"
+    if path.is_file():
+        log(f"using the cached pre-trained interpreter {path}")
+        return path
+    log(f"pre-training the {kind} interpreter on {trajectories} random trajectories (once; cached as {path})")
+    model, report = pretrain(PretrainSettings(kind=kind, trajectories=trajectories, seed=0), source=source,
+                             progress=progress, log=log)
+    save_interpreter(model, path, info=report)
+    return path
+
+
+def _pre_parse(argv: list[str]) -> argparse.Namespace:
+    """The rl-zoo ``train`` arguments the launcher needs before rl-zoo sees them (same names and defaults)."""
+    from rl_zoo3.utils import StoreDict
+
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--algo", default="ppo")
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("-conf", "--conf-file", default=None)
+    parser.add_argument("--env-kwargs", type=str, nargs="+", action=StoreDict, default=None)
+    parser.add_argument("-params", "--hyperparams", type=str, nargs="+", action=StoreDict, default=None)
+    known, _ = parser.parse_known_args(argv)
+    return known
+
+
+def prepare_train_args(argv: list[str], log: Callable[[str], None] = print) -> list[str]:
+    """rl-zoo ``train`` arguments with the launcher's additions: the default config file, and a resolved copy of
+    the config when its entry has an interpreter placeholder. Arguments for other algorithms or envs pass as they are.
+
+    :param argv: the arguments after ``train``
+    :param log: where to say what happens
+    """
+    from sb3_polco.envs.registration import ENV_IDS
+
+    if any(arg in ("-h", "--help") for arg in argv):
+        return argv
+    known = _pre_parse(argv)
+    if known.algo not in FILE_ALGOS or known.env not in ENV_IDS:
+        return argv
+    conf = known.conf_file
+    if conf is None:
+        default = CONFIG_DIR / f"{known.algo}.yml"
+        if not default.is_file():
+            raise FileNotFoundError(f"no -conf given and {default} not found; pass -conf FILE")
+        conf = str(default)
+        argv = [*argv, "--conf-file", conf]
+    if not conf.endswith((".yml", ".yaml")):
+        return argv  # a Python config (rl-zoo's .py or module form): rl-zoo's to read
+    entry = config_entry(conf, known.env)  # raises, naming the file, when it has no usable entry for the env
+    data = read_config_file(conf)
+    name = entry_name(data, known.env)
+    # rl-zoo's -params replace the entry's keys (ExperimentManager.read_hyperparameters): check what rl-zoo will use.
+    params = known.hyperparams or {}
+    checked = check_entry({**entry, **params}, known.env, FILE_ALGOS[known.algo],
+                          lambda key: "-params" if key in params else f"{conf} [{name}]", for_zoo=True)
+    placeholder = checked.get("interpreter")
+    if not isinstance(placeholder, PretrainedInterpreter):
+        return argv
+    if "policy_kwargs" in params:
+        raise ZooConfigError(f"-params policy_kwargs: interpreter={str(placeholder)!r} is resolved in the config file "
+                             f"only; give a file path in -params, or put the placeholder in {conf}")
+    # rl-zoo's --env-kwargs replace the file's env_kwargs (ExperimentManager.read_hyperparameters).
+    env_kwargs = known.env_kwargs if known.env_kwargs is not None else checked["env_kwargs"]
+    path = pretrained_interpreter(placeholder.kind, placeholder.trajectories or DEFAULT_TRAJECTORIES,
+                                  data_dir=env_kwargs.get("data_dir"), text_source=env_kwargs.get("text_source", "auto"),
+                                  log=log)
+    resolved = _resolved_config(data, name, str(path))
+    log(f"{conf} [{name}]: policy_kwargs.interpreter {placeholder} -> {path}; rl-zoo reads {resolved}")
+    # argparse keeps the last occurrence: the resolved copy replaces the -conf given.
+    return [*argv, "--conf-file", str(resolved)]
+
+
+def _resolved_config(data: dict[str, Any], name: str, interpreter: str) -> Path:
+    """A copy of a config file (all entries) with ``name``'s interpreter set to a file; named by its content."""
+    from sb3_polco.utils import atomic_write_bytes
+    from sb3_polco.zoo_config import parse_dict_string
+
+    entry = dict(data[name])
+    policy_kwargs = entry.get("policy_kwargs")
+    policy_kwargs = parse_dict_string(policy_kwargs) if isinstance(policy_kwargs, str) else dict(policy_kwargs)
+    entry["policy_kwargs"] = {**policy_kwargs, "interpreter": interpreter}
+    text = yaml.safe_dump({**data, name: entry}, sort_keys=False)
+    path = cache_dir() / "zoo_configs" / f"{hashlib.sha256(text.encode()).hexdigest()[:12]}.yml"
+    if not path.is_file():
+        atomic_write_bytes(path, text.encode())
+    return path
+
+
+def _run_rl_zoo(prog: str, entry_point: Callable[[], Any], argv: list[str]) -> None:
+    """Run an rl-zoo entry point (they parse ``sys.argv``) with ``argv``."""
+    saved = sys.argv
+    sys.argv = [prog, *argv]
+    try:
+        entry_point()
+    finally:
+        sys.argv = saved
+
+
+def _plots(name: str) -> Callable[[], Any]:
+    try:
+        from rl_zoo3 import plots
+    except ModuleNotFoundError as err:
+        if err.name == "rl_zoo3":
+            raise ImportError(_INSTALL_HINT) from err
+        raise ImportError(f"rl-zoo's plots need {err.name}: pip install 'rl_zoo3[plots]'") from err
+    return getattr(plots, name)
+
+
+COMMANDS = ("train", "enjoy", "plot", "all_plots", "plot_from_file")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sb3_polco.zoo {train,enjoy,plot,all_plots,plot_from_file} [rl-zoo arguments]``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in COMMANDS:
+        examples = __doc__.split("rl-zoo has no plugin hook")[0].replace("\n\n::\n", "\n")
+        print(f"usage: python -m sb3_polco.zoo {{{','.join(COMMANDS)}}} [rl-zoo arguments] (each has --help)\n\n"
+              f"{examples.strip()}\n\nSee docs/ZOO.md.", file=sys.stderr)
+        return 0 if argv[:1] in (["-h"], ["--help"]) else 2
+    command, rest = argv[0], argv[1:]
+    # Only the launcher's own preparation is caught: errors from rl-zoo and training keep their traceback.
+    try:
+        register_algos()
+        if command == "train":
+            from rl_zoo3.train import train as entry_point
+
+            rest = prepare_train_args(rest, log=lambda message: print(message, file=sys.stderr))
+        elif command == "enjoy":
+            from rl_zoo3.enjoy import enjoy as entry_point
+        else:
+            entry_point = _plots("plot_train" if command == "plot" else command)
+    except (ImportError, ValueError, FileNotFoundError) as error:
+        print(f"sb3_polco.zoo {command}: error: {error}", file=sys.stderr)
+        return 2
+    _run_rl_zoo(f"sb3_polco.zoo {command}", entry_point, rest)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,320 @@
+"""``polco reproduce``: tables expand into the right jobs, a tiny run writes the results files, a second
+invocation redoes nothing, a half-finished job is moved aside and redone, and the Ray backend writes the same
+files. Every training run is one update of 4 envs x 8 steps on synthetic texts."""
+
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from sb3_polco.reproduce import JobsFailed, Options, get_table, run
+from sb3_polco.reproduce.commands import main
+from sb3_polco.reproduce.jobs import expand
+from sb3_polco.reproduce.transport import pack, unpack
+from sb3_polco.training import TrainSettings
+
+TINY = dict(timesteps=32, n_envs=4, eval_episodes=8, text_source="synthetic", algo_kwargs={"n_steps": 8, "batch_size": 32},
+            pretrain_trajectories=4, pretrain_epochs=1, pretrain_rollout_length=20)
+
+
+def tiny(**changes) -> Options:
+    return Options(**{**TINY, **changes})
+
+
+def mtimes(folder):
+    return {p.relative_to(folder): p.stat().st_mtime_ns for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+# --------------------------------------------------------------------------- the tables as jobs
+@pytest.mark.parametrize("name", ["table2a", "table2b", "table2c", "fig5b"])
+def test_baseline_tables_expand_to_every_method_and_seed(name):
+    pretrainings, jobs = expand(get_table(name), Options(seeds=[0, 3]))
+    assert [(j.method.slug, j.seed) for j in jobs] == [
+        (slug, seed) for seed in (0, 3) for slug in ("rw", "cf-trpo", "cf-pcpo", "pn-trpo", "pn-fpo", "polco", "oracle")
+    ]
+    by_name = {job.name: job for job in jobs}
+    expected = {"cf-trpo": ("trpo", "CFPolicy"), "cf-pcpo": ("pcpo", "CFPolicy"), "pn-trpo": ("trpo", "PolcoPolicy"),
+                "pn-fpo": ("fpo", "PolcoPolicy"), "polco": ("pcpo", "PolcoPolicy")}
+    for slug, (algo, policy) in expected.items():
+        settings = by_name[f"{slug}-s3"].settings
+        assert (settings["algo"], settings["policy"], settings["seed"]) == (algo, policy, 3)
+        assert settings["out"] == f"{name}/{slug}-s3"
+        assert settings["timesteps"] == 2_000_000 and settings["eval_episodes"] == 5000
+        TrainSettings(**{**settings, "interpreter": None}).check()  # every key is a TrainSettings argument
+    train_kind = {"table2a": "budgetary", "table2b": "relational", "table2c": "sequential", "fig5b": "budgetary"}[name]
+    assert by_name["polco-s0"].settings["interpreter"] == f"interpreters/{train_kind}.pt"
+    assert by_name["cf-pcpo-s0"].settings["interpreter"] is None
+    assert [p.kind for p in pretrainings] == [train_kind]
+    assert by_name["rw-s0"].settings["agent"] == "random" and by_name["oracle-s3"].settings["agent"] == "oracle"
+    # Every method of a seed is evaluated on the same episodes, train()'s own seed.
+    assert by_name["rw-s3"].settings["seed"] == 10_003
+    group_by, eval_kind = {"table2a": ("cost_limit", "budgetary"), "table2b": ("distance", "relational"),
+                           "table2c": ("key", "sequential"), "fig5b": ("cost_limit", "lavawall")}[name]
+    assert by_name["rw-s0"].settings["group_by"] == group_by and by_name["rw-s0"].settings["kind"] == eval_kind
+    evaluation = by_name["polco-s0"].evaluation
+    if name == "table2a":
+        assert evaluation is None  # train()'s eval.json is already per h_C on the test split
+    else:
+        assert (evaluation["kind"], evaluation["group_by"], evaluation["seed"]) == (eval_kind, group_by, 10_000)
+    if name == "fig5b":
+        assert by_name["polco-s0"].settings["env_kwargs"] == {"keys": [f"lava{h}" for h in range(6)]}
+        assert evaluation["env_kwargs"] == {}  # Lavawall's own h_C 0, 2, 4
+
+
+def test_ablation_switches_reach_the_policy():
+    pretrainings, jobs = expand(get_table("table2d"), Options(seeds=[1]))
+    assert pretrainings == []  # every ablation runs on the ground truth
+    kwargs = {job.method.slug: job.settings["policy_kwargs"] for job in jobs}
+    assert kwargs == {"gt": {}, "gt-no-mask": {"use_mask": False}, "gt-no-budget-mask": {"use_budget_mask": False},
+                      "gt-no-threshold-embedding": {"use_threshold_embedding": False}}
+    assert all(job.settings["ground_truth"] and job.settings["algo"] == "pcpo" for job in jobs)
+
+    from sb3_polco import PCPO, HazardWorldVecEnv
+
+    settings = TrainSettings(**next(j for j in jobs if j.method.slug == "gt-no-mask").settings)
+    model = PCPO(settings.policy, HazardWorldVecEnv("budgetary", 2, text_source="synthetic"), n_steps=8,
+                 policy_kwargs={**settings.policy_kwargs, "ground_truth": True})
+    assert model.policy.polco_options["use_mask"] is False
+    assert model.policy.polco_options["use_budget_mask"] is True
+
+
+def test_interpreter_table_and_learning_check_expand():
+    pretrainings, jobs = expand(get_table("fig4a"), Options(seeds=[0], methods=["rule", "interpreter"]))
+    assert [p.kind for p in pretrainings] == ["budgetary", "relational", "sequential"]
+    assert [j.name for j in jobs] == ["interpreter-s0", "rule-s0"]  # table order, whatever --methods says
+    assert jobs[0].interpreters == [f"interpreters/{k}.pt" for k in ("budgetary", "relational", "sequential")]
+    assert jobs[1].interpreters == [] and jobs[1].settings["model"] == "rule"
+    assert expand(get_table("fig4a"), Options(methods=["rule"]))[0] == []  # the baseline needs no Stage 1
+
+    _, jobs = expand(get_table("learning_check"), Options(seeds=[0, 1, 2]))
+    assert [(j.settings["algo"], j.seed) for j in jobs] == [(a, s) for s in (0, 1, 2) for a in ("pcpo", "trpo")]
+
+
+# --------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize(("argv", "message"), [
+    (["table9"], "unknown table 'table9'; expected one of table2a"),
+    (["table2a", "--methods", "rw", "ppo"], "table table2a has no method 'ppo'; expected one of rw, cf-trpo"),
+])
+def test_unknown_tables_and_methods_are_named(argv, message, tmp_path, capsys):
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("seed", "message"), [("one", "got 'one'"), ("-1", "got -1"), ("1.5", "got '1.5'")])
+def test_seeds_that_are_not_integers_are_named(seed, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["table2a", "--seeds", "0", seed, "--out", str(tmp_path / "out")])
+    assert f"seeds must be non-negative integers (e.g. --seeds 0 1 2), {message}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("seeds", [["0"], [1.5], [True], [], 0, [2, 2]])
+def test_bad_seeds_in_the_api(seeds, tmp_path):
+    with pytest.raises(ValueError, match="seed"):
+        run("table2a", Options(seeds=seeds), out=tmp_path)
+
+
+@pytest.mark.parametrize("where", ["table2a/notes.txt", "table2a/polco-s0-old", "table2a/ppo-s0", "readme.md",
+                                   "interpreters/budgetary.pt.bak"])
+def test_a_file_the_runner_did_not_write_stops_it(where, tmp_path):
+    stray = tmp_path / where
+    stray.parent.mkdir(parents=True, exist_ok=True)
+    stray.mkdir() if stray.name.endswith(("-old", "-s0")) else stray.write_text("mine")
+    with pytest.raises(ValueError, match="not written by `polco reproduce`") as error:
+        run("table2a", tiny(methods=["rw"]), out=tmp_path)
+    assert str(stray) in str(error.value)
+    assert not (tmp_path / "table2a" / "rw-s0").exists() and not (tmp_path / ".lock").exists()
+
+
+def test_dry_run_lists_the_jobs_and_writes_nothing(tmp_path, capsys):
+    assert main(["table2d", "--dry-run", "--seeds", "0", "1", "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    for name in ("gt-s0", "gt-no-mask-s0", "gt-no-budget-mask-s1", "gt-no-threshold-embedding-s1"):
+        assert f"table2d/{name} " in out
+    assert "{'use_mask': False}" in out and out.count(": run") == 8
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_live_lock_stops_a_second_invocation_and_a_stale_one_is_taken_over(tmp_path):
+    tmp_path.joinpath(".lock").write_text(json.dumps({"host": platform.node(), "pid": os.getpid()}))
+    with pytest.raises(FileExistsError, match="in use by another `polco reproduce`"):
+        run("table2a", tiny(methods=["rw"]), out=tmp_path, log=None)
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    tmp_path.joinpath(".lock").write_text(json.dumps({"host": platform.node(), "pid": gone.pid}))
+    results = run("table2a", tiny(methods=["rw"], seeds=[0]), out=tmp_path, log=None)
+    assert results["counts"]["ran"] == 1 and not tmp_path.joinpath(".lock").exists()
+
+
+def test_the_ray_backend_without_ray_names_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    with pytest.raises(ImportError, match=r"pip install 'sb3_polco\[ray\]'"):
+        run("table2a", tiny(methods=["rw"]), out=tmp_path / "out", ray_address="auto", log=None)
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_archive_cannot_write_outside_its_folder(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "f").write_text("x")
+    data = pack(tmp_path, ["a"])
+    with pytest.raises(ValueError, match="outside"):
+        unpack(data, tmp_path / "elsewhere", ["b"])
+
+
+# --------------------------------------------------------------------------- a tiny real run, resumed
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """table2a with RW and PN w/ TRPO (tiny Stage 1), seeds 0 and 1, one job at a time in this process."""
+    import torch
+
+    threads = torch.get_num_threads()
+    out = tmp_path_factory.mktemp("reproduce")
+    results = run("table2a", tiny(methods=["rw", "pn-trpo"], seeds=[0, 1]), out=out, log=None)
+    torch.set_num_threads(threads)
+    return out, results
+
+
+def test_a_tiny_run_writes_the_results_files(tiny_run):
+    out, results = tiny_run
+    assert results["counts"] == {"ran": 4, "evaluated": 0, "read back": 0, "failed": 0}
+    on_disk = json.loads((out / "table2a" / "results.json").read_text())
+    assert [j["name"] for j in on_disk["jobs"]] == ["rw-s0", "pn-trpo-s0", "rw-s1", "pn-trpo-s1"]
+    assert [m["name"] for m in on_disk["methods"]] == ["RW", "PN w/ TRPO"]
+    for job in on_disk["jobs"]:
+        assert job["status"] == "ran" and set(job["summary"]) == {"overall", "by_cost_limit"}
+        assert job["summary"]["overall"]["n_episodes"] == 8 and job["wall_s"] > 0
+    trained = on_disk["jobs"][1]
+    assert trained["timesteps"] == 32 and trained["settings"]["algo_kwargs"] == {"n_steps": 8, "batch_size": 32}
+    assert trained["settings"]["interpreter"] == "interpreters/budgetary.pt"
+    assert {"train_s", "eval_s"} <= set(trained["timings"])
+    # mean ± std over the seeds
+    pn = on_disk["methods"][1]
+    values = [j["summary"]["overall"]["J_R"] for j in on_disk["jobs"] if j["slug"] == "pn-trpo"]
+    assert pn["seeds"] == [0, 1] and pn["overall"]["J_R"]["values"] == values
+    assert pn["overall"]["J_R"]["mean"] == pytest.approx(sum(values) / 2) and pn["timesteps"] == 32
+    assert on_disk["interpreters"]["budgetary"]["settings"]["trajectories"] == 4
+
+    markdown = (out / "table2a" / "results.md").read_text()
+    header = next(line for line in markdown.splitlines() if line.startswith("| method"))
+    assert header.startswith("| method | seeds | J_R ↑ | Δ_C ↓ | Δ_RC ↑ | J_R ↑ h_C=")
+    assert header.endswith("| env steps per run | wall time per run |")
+    rows = [line for line in markdown.splitlines() if line.startswith("| ") and not line.startswith("| method")]
+    assert [row.split(" | ")[0] for row in rows] == ["| RW", "| PN w/ TRPO"]
+    assert rows[1].split(" | ")[2] == f"{pn['overall']['J_R']['mean']:.2f} ± {pn['overall']['J_R']['std']:.2f}"
+    assert "| 32 |" in rows[1] and "| — |" in rows[0]  # env steps: RW is not trained
+    assert f"{os.cpu_count()} CPUs (os.cpu_count())" in markdown
+
+
+def test_a_second_invocation_redoes_nothing(tiny_run):
+    out, _ = tiny_run
+    before = mtimes(out / "table2a") | {"interpreter": (out / "interpreters" / "budgetary.pt").stat().st_mtime_ns}
+    results = run("table2a", tiny(methods=["rw", "pn-trpo"], seeds=[0, 1]), out=out, log=None)
+    assert results["counts"] == {"ran": 0, "evaluated": 0, "read back": 4, "failed": 0}
+    after = mtimes(out / "table2a") | {"interpreter": (out / "interpreters" / "budgetary.pt").stat().st_mtime_ns}
+    changed = {str(k) for k in before if before[k] != after[k]}
+    assert changed == {"results.json", "results.md"}
+    with pytest.raises(ValueError, match="written with timesteps=32, but this invocation asks for timesteps=64"):
+        run("table2a", tiny(methods=["pn-trpo"], seeds=[0], timesteps=64), out=out, log=None)
+
+
+def _copy(tiny_run, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(tiny_run[0], out)  # the runs record paths relative to OUT: a copy is a valid OUT
+    return out
+
+
+def test_a_failed_job_is_reported_moved_aside_and_redone(tiny_run, tmp_path, monkeypatch):
+    out = _copy(tiny_run, tmp_path)
+    import sb3_polco.training
+
+    def crash(settings, **kwargs):
+        (out / settings.out).mkdir(parents=True)
+        (out / settings.out / "run.json").write_text("{}")
+        raise RuntimeError("killed mid-run")
+
+    monkeypatch.setattr(sb3_polco.training, "train", crash)
+    with pytest.raises(JobsFailed, match="table2a/pn-trpo-s2"):
+        run("table2a", tiny(methods=["rw", "pn-trpo"], seeds=[0, 1, 2]), out=out, log=None)
+    results = json.loads((out / "table2a" / "results.json").read_text())
+    assert {j["name"]: j["status"] for j in results["jobs"]}["pn-trpo-s2"] == "failed"
+    assert "killed mid-run" in results["jobs"][-1]["error"]
+    assert results["counts"] == {"ran": 1, "evaluated": 0, "read back": 4, "failed": 1}
+    assert "| PN w/ TRPO | 2 (1 failed) |" in (out / "table2a" / "results.md").read_text()
+
+    monkeypatch.undo()
+    before = mtimes(out / "table2a" / "pn-trpo-s0")
+    results = run("table2a", tiny(methods=["rw", "pn-trpo"], seeds=[0, 1, 2]), out=out, log=None)
+    assert results["counts"] == {"ran": 1, "evaluated": 0, "read back": 5, "failed": 0}
+    assert (out / "table2a" / "pn-trpo-s2" / "eval.json").is_file()
+    aside = out / "table2a" / "pn-trpo-s2.incomplete-1"
+    assert (aside / "run.json").read_text() == "{}"  # kept as it was, never deleted
+    assert mtimes(out / "table2a" / "pn-trpo-s0") == before
+    assert results["methods"][1]["seeds"] == [0, 1, 2]
+
+
+def test_interpreters_are_shared_across_tables_and_lavawall_evaluation_resumes(tiny_run, tmp_path):
+    out = _copy(tiny_run, tmp_path)
+    interpreter = (out / "interpreters" / "budgetary.pt").stat().st_mtime_ns
+    results = run("fig5b", tiny(methods=["pn-trpo"], seeds=[0]), out=out, log=None)
+    assert (out / "interpreters" / "budgetary.pt").stat().st_mtime_ns == interpreter  # Stage 1 not redone
+    folder = out / "fig5b" / "pn-trpo-s0"
+    lavawall = json.loads((folder / "eval-lavawall-by_cost_limit.json").read_text())
+    assert lavawall["settings"]["kind"] == "lavawall" and set(lavawall["by_cost_limit"]) <= {"0", "2", "4"}
+    assert results["jobs"][0]["summary"]["by_cost_limit"] == lavawall["by_cost_limit"]
+    assert json.loads((folder / "eval.json").read_text())["settings"]["env_kwargs"]["keys"][0] == "lava0"
+
+    # Trained but not evaluated on Lavawall (killed in between): only the evaluation runs again.
+    (folder / "eval-lavawall-by_cost_limit.json").unlink()
+    model = (folder / "model.zip").stat().st_mtime_ns
+    results = run("fig5b", tiny(methods=["pn-trpo"], seeds=[0]), out=out, log=None)
+    assert results["counts"]["evaluated"] == 1 and (folder / "model.zip").stat().st_mtime_ns == model
+    assert results["jobs"][0]["summary"]["by_cost_limit"] == lavawall["by_cost_limit"]
+
+
+def test_worker_processes_give_the_same_results(tiny_run, tmp_path):
+    results = run("table2a", tiny(methods=["rw", "oracle"], seeds=[0]), out=tmp_path, workers=2, log=None)
+    assert results["counts"]["ran"] == 2 and "2 worker processes (spawn)" in results["backend"]
+    local = next(j for j in tiny_run[1]["jobs"] if j["name"] == "rw-s0")
+    assert results["jobs"][0]["summary"] == local["summary"]
+
+
+def test_interpreter_table_runs(tmp_path):
+    results = run("fig4a", tiny(seeds=[0], eval_episodes=3), out=tmp_path, log=None)
+    assert [m["name"] for m in results["methods"]] == ["POLCO interpreter", "rule-based"]
+    for method in results["methods"]:
+        assert list(method["groups"]) == ["budgetary", "relational", "sequential"]
+        assert set(method["groups"]["budgetary"]) == {"acc", "auc", "mse"}
+    assert method["groups"]["relational"]["acc"]["values"][0] == pytest.approx(
+        results["jobs"][1]["summary"]["by_kind"]["relational"]["acc"])
+    assert "| ACC ↑ kind=budgetary | AUC ↑ kind=budgetary | MSE ↓ kind=budgetary |" in (
+        tmp_path / "fig4a" / "results.md").read_text()
+
+
+# --------------------------------------------------------------------------- Ray
+@pytest.fixture(scope="module")
+def ray_local():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=1, include_dashboard=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_backend_writes_the_same_files(ray_local, tiny_run, tmp_path):
+    out = tmp_path / "ray"
+    shutil.copytree(tiny_run[0] / "interpreters", out / "interpreters")  # shipped to the task as an input
+    results = run("table2a", tiny(methods=["pn-trpo"], seeds=[0]), out=out, ray_address="local", log=None)
+    local = json.loads((tiny_run[0] / "table2a" / "results.json").read_text())
+    assert results["backend"].startswith("Ray") and results["counts"]["ran"] == 1
+    assert set(results) == set(local) and set(results["jobs"][0]) == set(local["jobs"][1])
+    assert set(results["methods"][0]) == set(local["methods"][1])
+    ray_folder, local_folder = out / "table2a" / "pn-trpo-s0", tiny_run[0] / "table2a" / "pn-trpo-s0"
+    assert {p.name for p in ray_folder.iterdir()} == {p.name for p in local_folder.iterdir()}
+    # Same seed, one thread, same interpreter: the same run, wherever it ran.
+    assert results["jobs"][0]["summary"] == local["jobs"][1]["summary"]
+    assert results["jobs"][0]["settings"] == local["jobs"][1]["settings"]
+    assert sorted(p.name for p in (out / "table2a").iterdir()) == ["pn-trpo-s0", "results.json", "results.md"]
