@@ -358,8 +358,8 @@ class PCPO(CostTRPO):
         What differs from the plain sum: the two critics share a body, and episode costs (γ_C = 1, tens per
         episode in Hazard World) dwarf the sparse rewards, so an unweighted sum trains the shared layers for the cost
         alone. Divided by their variances both losses are 1 − explained variance, and weigh the same. On one
-        Budgetary rollout, 30 critic epochs reached a reward explained variance of 0.43 with the sum and 0.77 so
-        (cost: 0.71 and 0.68; docs/PCPO.md).
+        Budgetary rollout, 30 critic epochs reached a reward explained variance of 0.40 with the sum and 0.78 so
+        (cost: 0.74 and 0.70; ``experiments/critic_check.py loss``, docs/PCPO.md).
 
         :param actor_params: parameters of the policy step, whose gradients are dropped (shared layers must stay
             inside the trust region)
