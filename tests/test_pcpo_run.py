@@ -223,3 +223,22 @@ def test_estimated_costs_from_info_keys():
     assert all(ep.limit == 3.0 for ep in model._ep_cost_tracker.episodes)
     with pytest.raises(KeyError, match="'missing'"):
         PCPO("MlpPolicy", env, cost_limit=3.0, estimated_cost_info_key="missing", **SMALL).learn(N_STEPS)
+
+
+def test_cost_limit_margin_raises_b(monkeypatch):
+    import sb3_polco.algos.pcpo.pcpo as pcpo_module
+
+    seen = []
+    original = pcpo_module.pcpo_step
+
+    def recording_step(g, a, b, *args, **kwargs):
+        seen.append(b)
+        return original(g, a, b, *args, **kwargs)
+
+    monkeypatch.setattr(pcpo_module, "pcpo_step", recording_step)
+    for margin in (0.0, 2.5):
+        PCPO("MlpPolicy", bandit_env(), cost_limit=3.0, cost_limit_margin=margin, **SMALL).learn(2 * N_STEPS)
+    assert len(seen) == 2
+    assert seen[1] - seen[0] == pytest.approx(2.5)  # same seed, same first rollout
+    with pytest.raises(ValueError, match="cost_limit_margin"):
+        PCPO("MlpPolicy", bandit_env(), cost_limit_margin=-1.0, **SMALL)

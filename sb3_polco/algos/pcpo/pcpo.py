@@ -95,6 +95,10 @@ class PCPO(CostTRPO):
         ``None``: the paper's bound only. Not in the paper: when b is large and aᵀH⁻¹a small (a policy far above
         its limit, nearly deterministic) the linearised projection asks for a step far outside the region where
         the linearisation holds, and taking it collapses the policy (see docs/PCPO.md)
+    :param cost_limit_margin: enforce ``J_C <= h − margin`` instead of ``J_C <= h`` (b is raised by the margin).
+        Not in the paper: the projection uses a linearised constraint and a noisy estimate of b, so the constraint
+        value ends up hovering around 0, half of the time above it; a margin moves that band below the limit
+        (docs/RESULTS.md)
     :param cost_gamma: discount factor γ_C for costs
     :param cost_gae_lambda: GAE λ_C for cost advantages
     :param cost_info_key: info key of the per-step cost
@@ -136,6 +140,7 @@ class PCPO(CostTRPO):
         cost_limit: float | None = None,
         projection: Projection = "kl",
         recovery_kl_factor: float | None = 10.0,
+        cost_limit_margin: float = 0.0,
         cost_gamma: float = 1.0,
         cost_gae_lambda: float = 0.9,
         cost_info_key: str = "cost",
@@ -189,6 +194,9 @@ class PCPO(CostTRPO):
             device=device,
             _init_setup_model=False,
         )
+        if cost_limit_margin < 0:
+            raise ValueError(f"cost_limit_margin must be >= 0, got {cost_limit_margin}")
+        self.cost_limit_margin = float(cost_limit_margin)
         if not isinstance(fisher_sub_sampling_factor, int) or fisher_sub_sampling_factor < 1:
             raise ValueError(f"fisher_sub_sampling_factor must be a positive integer, got {fisher_sub_sampling_factor!r}")
         self.fisher_sub_sampling_factor = fisher_sub_sampling_factor
@@ -227,6 +235,7 @@ class PCPO(CostTRPO):
 
         # b = J_C(π_k) − h per episode; the cost surrogate is put in the same units: (per-step mean) × episode length.
         b, episode_length = self._train_cost_tracker.constraint_value()
+        b += self.cost_limit_margin  # J_C − (h − margin)
         logged_b = b
         if not self.constrained:
             # TRPO (and FPO): no cost gradient and a satisfied constraint, so the step is the plain reward step
