@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_polco.envs.registration import kind_of
-from sb3_polco.utils import atomic_write_bytes
+from sb3_polco.utils import atomic_write_bytes, give_default_mode
 
 ALGOS = ("pcpo", "trpo", "fpo")
 POLICIES = ("PolcoPolicy", "CFPolicy")
@@ -120,6 +120,7 @@ def _save_model_atomically(model, path: Path) -> None:
     os.close(fd)
     try:
         model.save(tmp)
+        give_default_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -10,6 +10,14 @@ from pathlib import Path
 import numpy as np
 
 
+def give_default_mode(path: str | os.PathLike) -> None:
+    """chmod a file made by ``tempfile.mkstemp`` (always 0600) to what ``open`` would have made: 0666 minus the umask,
+    so that results and models written atomically stay readable by others on a shared machine."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename, so readers never see half a file."""
     path = Path(path)
@@ -20,6 +28,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
+        give_default_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -23,6 +23,7 @@ import torch
 from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
 from sb3_polco.text import HashingTokenizer, Vocabulary
+from sb3_polco.utils import give_default_mode
 
 FORMAT = "sb3_polco.constraint_interpreter"
 VERSION = 1
@@ -56,6 +57,7 @@ def save_interpreter(model: ConstraintInterpreter, path: str | os.PathLike, info
     try:
         with os.fdopen(fd, "wb") as f:
             torch.save(payload, f)
+        give_default_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
