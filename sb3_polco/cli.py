@@ -11,6 +11,7 @@ import functools
 import json
 import sys
 
+from sb3_polco.command_line import positive_int, run
 from sb3_polco.envs.constraint import KINDS
 from sb3_polco.envs.registration import ENV_IDS
 from sb3_polco.interpreter.commands import register as register_interpreter_commands
@@ -18,17 +19,6 @@ from sb3_polco.plots.commands import register as register_plot_commands
 from sb3_polco.reproduce.commands import register as register_reproduce_commands
 
 ENV_CHOICES = tuple(ENV_IDS)
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def _add_env_args(parser: argparse.ArgumentParser, split: bool = True) -> None:
@@ -261,12 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
-        print(f"polco {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    return run(build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

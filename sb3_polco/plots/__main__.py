@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from sb3_polco.command_line import run
 from sb3_polco.plots.commands import register
 
 
@@ -15,12 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
-        print(f"polco {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    return run(build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

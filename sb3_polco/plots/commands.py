@@ -12,19 +12,10 @@ import functools
 import json
 import sys
 
+from sb3_polco.command_line import positive_int
 from sb3_polco.envs.registration import ENV_IDS
 
 ALGOS = ("pcpo", "trpo", "fpo")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -154,7 +145,7 @@ def _add_episode_args(parser: argparse.ArgumentParser, default_agent: str | None
     parser.add_argument("--interpreter", default=None,
                         help="interpreter file for M̂_C (default: the one inside --model, if any)")
     parser.add_argument("--deterministic", action="store_true", help="models: greedy actions instead of samples")
-    parser.add_argument("--max-steps", type=_positive_int, default=None,
+    parser.add_argument("--max-steps", type=positive_int, default=None,
                         help="truncate episodes after this many steps (default: 200)")
     parser.add_argument("--out", required=True, help="the file to write")
 
@@ -180,12 +171,12 @@ def register(subparsers) -> None:
                         help="comma-separated scalar tags (default: rollout/ep_rew_mean, rollout/ep_cost_violation, "
                              "rollout/ep_cost_mean, rollout/ep_len_mean)")
     curves.add_argument("--x", default="updates", choices=("updates", "steps"), help="x axis")
-    curves.add_argument("--batch-size", type=_positive_int, default=None,
+    curves.add_argument("--batch-size", type=positive_int, default=None,
                         help="env steps per update (default: the first logged step of each run)")
-    curves.add_argument("--smooth", type=_positive_int, default=1, help="moving-average window per run")
+    curves.add_argument("--smooth", type=positive_int, default=1, help="moving-average window per run")
     curves.add_argument("--title", default=None)
     curves.add_argument("--size", type=_size, default=None, help="WIDTHxHEIGHT in pixels (default: 400x320 per panel)")
-    curves.add_argument("--dpi", type=_positive_int, default=100)
+    curves.add_argument("--dpi", type=positive_int, default=100)
     curves.set_defaults(func=cmd_plot_curves)
 
     masks = plots.add_parser(
@@ -194,9 +185,9 @@ def register(subparsers) -> None:
                     "interpreter's mask next to the ground truth.")
     _add_episode_args(masks, default_agent="oracle")
     masks.add_argument("--steps", type=_steps, default=None, help="comma-separated steps to show (default: spread)")
-    masks.add_argument("--columns", type=_positive_int, default=8, help="number of steps when --steps is not given")
+    masks.add_argument("--columns", type=positive_int, default=8, help="number of steps when --steps is not given")
     masks.add_argument("--size", type=_size, default=None, help="WIDTHxHEIGHT in pixels")
-    masks.add_argument("--dpi", type=_positive_int, default=100)
+    masks.add_argument("--dpi", type=positive_int, default=100)
     masks.set_defaults(func=cmd_plot_masks)
 
     dashboard = plots.add_parser(
@@ -213,7 +204,7 @@ def register(subparsers) -> None:
                     "(predicted M̂_C if an interpreter is available, else the true M_C) tinted red over the 7x7 view, "
                     "with the text, step, reward and cost. Needs pip install sb3_polco[plots]; MP4 also imageio[ffmpeg].")
     _add_episode_args(render, default_agent=None)
-    render.add_argument("--episodes", type=_positive_int, default=1)
+    render.add_argument("--episodes", type=positive_int, default=1)
     render.add_argument("--mask", default="auto", choices=("auto", "predicted", "true", "none"),
                         help="overlay (auto: predicted if there is an interpreter, else true)")
     render.add_argument("--fps", type=float, default=5.0)

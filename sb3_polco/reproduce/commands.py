@@ -7,6 +7,7 @@ import argparse
 import sys
 import textwrap
 
+from sb3_polco.command_line import positive_int, run
 from sb3_polco.reproduce.tables import TABLES
 
 
@@ -18,17 +19,6 @@ def seed(text: str) -> int:
         raise argparse.ArgumentTypeError(f"seeds must be non-negative integers (e.g. --seeds 0 1 2), got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"seeds must be non-negative integers (e.g. --seeds 0 1 2), got {value}")
-    return value
-
-
-def positive(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
     return value
 
 
@@ -52,17 +42,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=seed, nargs="+", default=[0, 1, 2], help="training seeds (default: 0 1 2)")
     parser.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
                         help="run only these rows (slugs, see below; default: all)")
-    parser.add_argument("--timesteps", type=positive, default=None,
+    parser.add_argument("--timesteps", type=positive_int, default=None,
                         help="env steps of policy learning per run (default: 2,000,000; the paper used 25M)")
-    parser.add_argument("--n-envs", type=positive, default=50, help="parallel envs of the training VecEnv")
-    parser.add_argument("--n-steps", type=positive, default=None,
+    parser.add_argument("--n-envs", type=positive_int, default=50, help="parallel envs of the training VecEnv")
+    parser.add_argument("--n-steps", type=positive_int, default=None,
                         help="rollout steps per env per update (default: 10,000 // n-envs)")
-    parser.add_argument("--eval-episodes", type=positive, default=5000,
+    parser.add_argument("--eval-episodes", type=positive_int, default=5000,
                         help="test-split episodes per run (fig4a: constraint-map pairs per kind; paper: 5,000)")
-    parser.add_argument("--pretrain-trajectories", type=positive, default=5000,
+    parser.add_argument("--pretrain-trajectories", type=positive_int, default=5000,
                         help="Stage-1 random trajectories per kind (paper: 5,000)")
-    parser.add_argument("--pretrain-epochs", type=positive, default=None, help="Stage-1 epochs (default: per kind)")
-    parser.add_argument("--workers", type=positive, default=1,
+    parser.add_argument("--pretrain-epochs", type=positive_int, default=None, help="Stage-1 epochs (default: per kind)")
+    parser.add_argument("--workers", type=positive_int, default=1,
                         help="jobs at once, each a process with one torch thread (with --ray-address local: its CPUs)")
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"results root OUT (default: {DEFAULT_OUT})")
     parser.add_argument("--data-dir", default=None,
@@ -118,9 +108,4 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m sb3_polco.reproduce TABLE ...``: the same command before (or without) the ``polco`` CLI."""
     parser = argparse.ArgumentParser(prog="polco")
     register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["reproduce", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
-        print(f"polco reproduce: error: {error}", file=sys.stderr)
-        return 2
+    return run(parser.parse_args(["reproduce", *(sys.argv[1:] if argv is None else argv)]))
