@@ -254,11 +254,12 @@ class PCPO(CostTRPO):
             fisher_product = categorical_fisher_product(self.policy, actor_params, fisher_observations, self.cg_damping)
         else:
             # Other distributions: TRPO's Hessian of the mean KL, by a double backward pass.
-            fisher_kl = kl_divergence(distribution, old_distribution).mean()
             if self.fisher_sub_sampling_factor > 1:
                 with th.no_grad():
                     old_fisher_distribution = copy.copy(self.policy.get_distribution(fisher_observations))
                 fisher_kl = kl_divergence(self.policy.get_distribution(fisher_observations), old_fisher_distribution).mean()
+            else:
+                fisher_kl = kl_divergence(distribution, old_distribution).mean()
             actor_params, (g, a), grad_kl = self._actor_gradients(fisher_kl, objectives)
             fisher_product = partial(self.hessian_vector_product, actor_params, grad_kl)
         solve_fisher = partial(conjugate_gradient_solver, fisher_product, max_iter=self.cg_max_steps)
