@@ -46,27 +46,29 @@ def bench_env(kind: str = "budgetary", n_steps: int = 20_000, vec_sizes=(1, 16, 
     """Measure steps/s of the single env (``gym.make``, with its wrappers), the VecEnv and MiniGrid.
 
     Each row is the best of ``repeats`` timings (as ``timeit`` reports its minimum): on a shared machine the
-    slower repeats measure the neighbours, not the env.
+    slower repeats measure the neighbours, not the env. The repeats are interleaved (every row once, then
+    every row again, ...), so a slow spell of the machine hits all rows alike instead of one row's repeats.
 
     :param repeats: timings per row
     :param env_kwargs: Hazard World arguments (``data_dir``, ``text_source``, ...) for both envs
     """
     import minigrid  # noqa: F401  (registers the MiniGrid ids)
 
-    def best(measure) -> float:
-        return max(measure() for _ in range(repeats))
-
     env_id = f"HazardWorld-{kind.capitalize()}-v0"
-    rows = [
-        BenchRow(f"MiniGrid {minigrid_id} (gym.make)", best(lambda: _time_single(gym.make(minigrid_id), n_steps, seed))),
-        BenchRow(f"{env_id} (gym.make)", best(lambda: _time_single(gym.make(env_id, **env_kwargs), n_steps, seed))),
-    ]
+    measures = {
+        f"MiniGrid {minigrid_id} (gym.make)": lambda: _time_single(gym.make(minigrid_id), n_steps, seed),
+        f"{env_id} (gym.make)": lambda: _time_single(gym.make(env_id, **env_kwargs), n_steps, seed),
+    }
     for n_envs in vec_sizes:
         # Larger batches get more steps so every row runs for a comparable wall time.
         steps = n_steps * max(1, n_envs // 16)
-        rows.append(BenchRow(f"HazardWorldVecEnv n_envs={n_envs}",
-                             best(lambda n=n_envs, k=steps: _time_vec(kind, n, k, seed, **env_kwargs))))
-    return rows
+        measures[f"HazardWorldVecEnv n_envs={n_envs}"] = lambda n=n_envs, k=steps: _time_vec(kind, n, k, seed,
+                                                                                             **env_kwargs)
+    best = dict.fromkeys(measures, 0.0)
+    for _ in range(repeats):
+        for name, measure in measures.items():
+            best[name] = max(best[name], measure())
+    return [BenchRow(name, value) for name, value in best.items()]
 
 
 def format_table(rows: list[BenchRow]) -> str:

@@ -8,7 +8,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 import sb3_polco  # noqa: F401
 from sb3_polco.envs import HazardWorldVecEnv
-from sb3_polco.envs.constants import PICKUP, TURN_LEFT
+from sb3_polco.envs.constants import PICKUP, TURN_LEFT, TURN_RIGHT
 
 KINDS = ["budgetary", "relational", "sequential", "lavawall"]
 
@@ -65,11 +65,16 @@ def test_termination_is_not_truncation():
     vec.reset()
     # Empty the map but one ball in front of the agent, then pick it up.
     engine = vec.engine
-    x, y = engine.agent_pos[0] + 6
+    x, y = engine.agent_pos[0]
     dx, dy = [(1, 0), (0, 1), (-1, 0), (0, -1)][engine.agent_dir[0]]
-    engine.grid[0][np.isin(engine.grid[0], [5, 6, 7])] = 1
-    engine.grid[0, x + dx, y + dy] = 6
-    engine.objects_left[0] = 1
+    for cell in np.argwhere(np.isin(engine.object_map(0), [5, 6, 7])):
+        engine.set_object(0, tuple(cell), 1)
+    assert engine.objects_left[0] == 0
+    engine.set_object(0, (x + dx, y + dy), 6)
+    assert engine.objects_left[0] == 1
+    obs = vec.step(np.array([TURN_LEFT]))[0]  # the new ball is what the agent sees (after turning back)
+    obs = vec.step(np.array([TURN_RIGHT]))[0]
+    assert tuple(obs["image"][0, 3, 5]) == (6, 2, 0)  # a (blue) ball right in front
     _, rewards, dones, infos = vec.step(np.array([PICKUP]))
     assert rewards[0] == 1 and dones[0] and infos[0]["TimeLimit.truncated"] is False
 
@@ -197,3 +202,41 @@ def test_oracle_drives_the_vec_env():
             break
     assert finished.all() and (returns == 6).all()
     assert (costs <= limits).all()
+
+
+@pytest.mark.parametrize("kind", ["budgetary", "relational", "sequential"])
+def test_prefetched_episodes_are_the_episodes_drawn_on_demand(kind):
+    """Drawing each slot's next episode ahead of time (the VecEnv's ``prefetch``) changes no episode, even
+    when slots end at different steps and some end again before the others."""
+    from sb3_polco.envs.engine import HazardEngine
+    from sb3_polco.envs.episodes import EpisodeSampler
+    from sb3_polco.text import MISSION_LENGTH
+
+    n_envs = 6
+    engines = [
+        HazardEngine(n_envs, EpisodeSampler(kind), [np.random.default_rng(5 + i) for i in range(n_envs)],
+                     MISSION_LENGTH, max_steps=200, prefetch=prefetch)
+        for prefetch in (False, True)
+    ]
+    rng = np.random.default_rng(0)
+    for engine in engines:
+        engine.reset_all()
+    for step in range(300):
+        actions = rng.integers(4, size=n_envs)
+        ended = np.flatnonzero(rng.random(n_envs) < 0.2)  # episodes end at random, often twice in a row
+        for engine in engines:
+            engine.step(actions)
+            if ended.size:
+                engine.reset(ended)
+        if step == 150:
+            for engine in engines:
+                engine.reset_all()
+        if step == 200:  # a new generator replaces the episode the slot had drawn ahead
+            for engine in engines:
+                engine.reseed(2, np.random.default_rng(99))
+                engine.reset([2, 4])
+        plain, prefetched = engines
+        assert plain.missions == prefetched.missions
+        for name in ("grid", "forbidden", "agent_pos", "agent_dir", "active", "cost_limit", "mission_tokens",
+                     "objects_left", "steps", "violations"):
+            assert np.array_equal(getattr(plain, name), getattr(prefetched, name)), name

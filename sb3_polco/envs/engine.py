@@ -53,12 +53,20 @@ for _obj, _value in REWARD_OBJECTS.items():
 IS_OBJECT = np.zeros(MAX_OBJECT_ID + 1, dtype=bool)
 IS_OBJECT[[BALL, BOX, KEY]] = True
 
-# Lookup tables indexed by action, and the flat offset of the front cell per direction.
+# Outcome tables indexed by ``action * N_IDS + front object``: one gather per outcome instead of an action
+# lookup, an object lookup and their combination (the step's fixed cost is its number of numpy calls).
+N_IDS = MAX_OBJECT_ID + 1
+_ACTIONS, _FRONT = np.divmod(np.arange(4 * N_IDS), N_IDS)
+MOVES = (_ACTIONS == FORWARD) & WALKABLE[_FRONT]
+PICKS = (_ACTIONS == PICKUP) & IS_OBJECT[_FRONT]
+PICKED_REWARD = np.where(PICKS, REWARD_OF[_FRONT], 0.0)
+# New direction indexed by ``direction * 4 + action``.
 TURN_OF_ACTION = np.zeros(4, dtype=np.int64)
 TURN_OF_ACTION[TURN_LEFT], TURN_OF_ACTION[TURN_RIGHT] = -1, 1
-IS_FORWARD_ACTION = np.arange(4) == FORWARD
-IS_PICKUP_ACTION = np.arange(4) == PICKUP
+TURNED = ((np.arange(4)[:, None] + TURN_OF_ACTION[None, :]) & 3).reshape(-1)
+# Flat offsets in one padded grid: of the front cell per direction, of cell (x, y) = (x, y) @ FLAT_STRIDES.
 FRONT_FLAT_OFFSET = DIR_TO_VEC[:, 0] * PADDED + DIR_TO_VEC[:, 1]
+FLAT_STRIDES = np.array([PADDED, 1], dtype=np.int64)
 
 # Sequential constraint modes as small ints for vectorised updates.
 MODE_NONE, MODE_AFTER, MODE_BEFORE = 0, 1, 2
@@ -82,10 +90,20 @@ def _view_offsets() -> np.ndarray:
 
 
 VIEW_OFFSETS = _view_offsets()
+# A cell's "word": its MiniGrid encoding (type, colour, state) in bytes 0-2 of a uint32 and its forbidden flag
+# in byte 3, so one gather of words gives both the image and M_C of a batch of views.
 if np.little_endian:
     PACKED_ENCODING = ENCODING_TABLE.astype(np.uint32) @ np.array([1, 1 << 8, 1 << 16], dtype=np.uint32)
+    FORBIDDEN_BIT, FORBIDDEN_BYTE = np.uint32(1 << 24), 3
 else:  # pragma: no cover
     PACKED_ENCODING = ENCODING_TABLE.astype(np.uint32) @ np.array([1 << 24, 1 << 16, 1 << 8], dtype=np.uint32)
+    FORBIDDEN_BIT, FORBIDDEN_BYTE = np.uint32(1), 3
+
+
+def cell_words(grids: np.ndarray, forbidden: np.ndarray) -> np.ndarray:
+    """uint32 words of cells with object ids ``grids`` and forbidden flags ``forbidden`` (same shape)."""
+    return PACKED_ENCODING[grids] | (forbidden.astype(np.uint32) * FORBIDDEN_BIT)
+
 # Flat offsets into one padded (PADDED, PADDED) grid, so a batch of views is a single fancy index.
 VIEW_FLAT_OFFSETS = VIEW_OFFSETS[..., 0] * PADDED + VIEW_OFFSETS[..., 1]
 
@@ -147,6 +165,67 @@ class EpisodeBatch:
         )
 
 
+@dataclass
+class _PreparedEpisodes:
+    """Episodes ready to install in engine slots: an :class:`EpisodeBatch` with the per-episode rule state
+    (forbidden cells, sequential mode, ...) derived in one vectorised pass."""
+
+    grids: np.ndarray  # (B, 13, 13) object ids (unpadded)
+    forbidden: np.ndarray  # (B, 13, 13) bool
+    words: np.ndarray  # (B, 13, 13) uint32 cell words (see cell_words)
+    agent_pos: np.ndarray
+    agent_dir: np.ndarray
+    mode: np.ndarray
+    switch_entity: np.ndarray
+    active: np.ndarray  # "after" constraints start switched off; "before" constraints start in force
+    cost_limit: np.ndarray
+    objects_left: np.ndarray
+    tokens: np.ndarray
+    texts: list[str]
+    constraints: list[Constraint]
+
+    @classmethod
+    def from_batch(cls, batch: EpisodeBatch) -> _PreparedEpisodes:
+        constraints = batch.constraints
+        entities = np.array([HAZARDS[c.entity] for c in constraints])
+        distances = np.array([c.distance if c.kind == "relational" else 0 for c in constraints])
+        forbidden = forbidden_cells_batch(batch.grids, entities, distances)
+        return cls(
+            grids=batch.grids,
+            forbidden=forbidden,
+            words=cell_words(batch.grids, forbidden),
+            agent_pos=batch.agent_pos,
+            agent_dir=batch.agent_dir,
+            mode=np.array([_MODE_CODE[c.mode] for c in constraints], dtype=np.int8),
+            switch_entity=np.array([HAZARDS[c.trigger] if c.trigger else 0 for c in constraints], dtype=np.uint8),
+            active=np.array([c.mode != "after" for c in constraints], dtype=bool),
+            cost_limit=np.array([c.budget for c in constraints], dtype=np.float64),
+            objects_left=IS_OBJECT[batch.grids].sum(axis=(1, 2)),
+            tokens=batch.tokens,
+            texts=list(batch.texts),
+            constraints=list(constraints),
+        )
+
+    @classmethod
+    def empty(cls, n: int, mission_length: int) -> _PreparedEpisodes:
+        grid_shape = (n, GRID_SIZE, GRID_SIZE)
+        return cls(
+            np.zeros(grid_shape, dtype=np.uint8), np.zeros(grid_shape, dtype=bool), np.zeros(grid_shape, dtype=np.uint32),
+            np.zeros((n, 2), dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int8),
+            np.zeros(n, dtype=np.uint8), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.float64),
+            np.zeros(n, dtype=np.int64), np.zeros((n, mission_length), dtype=np.int64), [""] * n, [None] * n,
+        )
+
+    def assign(self, rows: np.ndarray, other: _PreparedEpisodes) -> None:
+        """Overwrite rows ``rows`` with the episodes of ``other`` (in order)."""
+        for name in ("grids", "forbidden", "words", "agent_pos", "agent_dir", "mode", "switch_entity", "active",
+                     "cost_limit", "objects_left", "tokens"):
+            getattr(self, name)[rows] = getattr(other, name)
+        for row, text, constraint in zip(rows.tolist(), other.texts, other.constraints):
+            self.texts[row] = text
+            self.constraints[row] = constraint
+
+
 class HazardEngine:
     """Batched Hazard World state and rules.
 
@@ -157,6 +236,8 @@ class HazardEngine:
     :param max_steps: truncation horizon (``None``: never truncate here, a ``TimeLimit`` wrapper does it)
     :param reward_decay: scale rewards by ``1 - 0.9 * t / horizon`` like the original code (off by default)
     :param horizon: the ``t`` scale of ``reward_decay``
+    :param prefetch: draw each slot's next episode ahead of time, in batches (see :meth:`reset`); for many
+        slots that end at different steps. Give a slot a new generator with :meth:`reseed`
     """
 
     def __init__(
@@ -168,6 +249,7 @@ class HazardEngine:
         max_steps: int | None = None,
         reward_decay: bool = False,
         horizon: int = 200,
+        prefetch: bool = False,
     ):
         if len(rngs) != n_envs:
             raise ValueError(f"HazardEngine: got {len(rngs)} generators for {n_envs} envs")
@@ -180,6 +262,9 @@ class HazardEngine:
         n = n_envs
         self.grid = np.full((n, PADDED, PADDED), WALL, dtype=np.uint8)
         self.forbidden = np.zeros((n, PADDED, PADDED), dtype=bool)
+        # What observe() reads: a cache of PACKED_ENCODING[grid] | forbidden flag, kept in step with ``grid``
+        # (write cells through set_object, not into ``grid`` directly).
+        self.words = np.full((n, PADDED, PADDED), PACKED_ENCODING[WALL], dtype=np.uint32)
         self.agent_pos = np.zeros((n, 2), dtype=np.int64)
         self.agent_dir = np.zeros(n, dtype=np.int64)
         self.active = np.ones(n, dtype=bool)  # is the constraint in force (sequential constraints switch)
@@ -193,7 +278,11 @@ class HazardEngine:
         self.missions: list[str] = [""] * n
         self.constraints: list[Constraint | None] = [None] * n
         self._env_index = np.arange(n)
+        self.prefetch = prefetch
+        self._ready = np.zeros(n, dtype=bool)  # prefetch: slot i's next episode is drawn, in row i of _next
+        self._next = _PreparedEpisodes.empty(n, mission_length) if prefetch else None
         self._flat_base = self._env_index * PADDED * PADDED
+        self._flat_origin = self._flat_base + PAD * PADDED + PAD  # flat index of each slot's cell (0, 0)
 
     # ----------------------------------------------------------------- reset
     def reset(self, indices) -> None:
@@ -201,38 +290,59 @@ class HazardEngine:
 
         A ``new_episode`` object with a ``new_episodes(rngs) -> EpisodeBatch`` method builds all of them in
         one vectorised pass; a plain callable is called once per slot.
+
+        With ``prefetch``, each slot's *next* episode is drawn ahead of time, for every slot that lacks one
+        at once, so a step where a few episodes end copies prepared rows instead of paying the fixed cost of
+        a batch draw. Slot ``i`` still plays the same episodes in the same order: only ``rngs[i]`` feeds
+        slot ``i``, and nothing but episode draws consumes it.
         """
         idx = np.atleast_1d(np.asarray(indices, dtype=np.int64))
+        if not self.prefetch:
+            self._install(idx, self._draw(idx), np.arange(len(idx)))
+            return
+        if not self._ready[idx].all():
+            stale = np.flatnonzero(~self._ready)
+            self._next.assign(stale, self._draw(stale))
+            self._ready[stale] = True
+        self._install(idx, self._next, idx)
+        self._ready[idx] = False
+
+    def reset_all(self) -> None:
+        self.reset(self._env_index)
+
+    def reseed(self, i: int, rng: np.random.Generator) -> None:
+        """Give slot ``i`` a new generator; its next episode (also one drawn ahead) comes from ``rng``."""
+        self.rngs[i] = rng
+        self._ready[i] = False
+
+    def _draw(self, idx: np.ndarray) -> _PreparedEpisodes:
+        """New episodes for slots ``idx`` from their generators, with everything ``_install`` needs."""
         rngs = [self.rngs[i] for i in idx]
         if hasattr(self.new_episode, "new_episodes"):
             batch = self.new_episode.new_episodes(rngs)
         else:
             batch = EpisodeBatch.from_single([self.new_episode(int(i), rng) for i, rng in zip(idx, rngs)])
-        inner = slice(PAD, PAD + GRID_SIZE)
-        constraints = batch.constraints
-        entities = np.array([HAZARDS[c.entity] for c in constraints])
-        distances = np.array([c.distance if c.kind == "relational" else 0 for c in constraints])
-        self.grid[idx] = WALL
-        self.grid[idx, inner, inner] = batch.grids
-        self.forbidden[idx] = False
-        self.forbidden[idx, inner, inner] = forbidden_cells_batch(batch.grids, entities, distances)
-        self.agent_pos[idx] = batch.agent_pos
-        self.agent_dir[idx] = batch.agent_dir
-        self.mode[idx] = [_MODE_CODE[c.mode] for c in constraints]
-        self.switch_entity[idx] = [HAZARDS[c.trigger] if c.trigger else 0 for c in constraints]
-        # "after" constraints start switched off; "before" constraints start in force.
-        self.active[idx] = [c.mode != "after" for c in constraints]
-        self.cost_limit[idx] = [c.budget for c in constraints]
-        self.violations[idx] = 0.0
-        self.objects_left[idx] = IS_OBJECT[batch.grids].sum(axis=(1, 2))
-        self.steps[idx] = 0
-        self.mission_tokens[idx] = batch.tokens
-        for j, i in enumerate(idx):
-            self.missions[i] = batch.texts[j]
-            self.constraints[i] = constraints[j]
+        return _PreparedEpisodes.from_batch(batch)
 
-    def reset_all(self) -> None:
-        self.reset(self._env_index)
+    def _install(self, idx: np.ndarray, episodes: _PreparedEpisodes, rows: np.ndarray) -> None:
+        """Make rows ``rows`` of ``episodes`` the current episodes of slots ``idx``."""
+        inner = slice(PAD, PAD + GRID_SIZE)
+        self.grid[idx, inner, inner] = episodes.grids[rows]
+        self.forbidden[idx, inner, inner] = episodes.forbidden[rows]
+        self.words[idx, inner, inner] = episodes.words[rows]
+        self.agent_pos[idx] = episodes.agent_pos[rows]
+        self.agent_dir[idx] = episodes.agent_dir[rows]
+        self.mode[idx] = episodes.mode[rows]
+        self.switch_entity[idx] = episodes.switch_entity[rows]
+        self.active[idx] = episodes.active[rows]
+        self.cost_limit[idx] = episodes.cost_limit[rows]
+        self.objects_left[idx] = episodes.objects_left[rows]
+        self.mission_tokens[idx] = episodes.tokens[rows]
+        self.violations[idx] = 0.0
+        self.steps[idx] = 0
+        for i, row in zip(idx.tolist(), rows.tolist()):
+            self.missions[i] = episodes.texts[row]
+            self.constraints[i] = episodes.constraints[row]
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -242,32 +352,36 @@ class HazardEngine:
         A sequential constraint's switch is applied after the cost of the step, so the step that
         touches the trigger is free and the constraint holds from the next step on.
         """
-        # Work on flat indices into the padded grids: one gather per lookup.
-        here = self._flat_base + (self.agent_pos[:, 0] + PAD) * PADDED + (self.agent_pos[:, 1] + PAD)
+        # Work on flat indices into the padded grids: one gather per lookup. This is the hot path of every
+        # env: each numpy call costs about a microsecond whatever n_envs is, so calls are kept few.
+        here = self._flat_origin + self.agent_pos @ FLAT_STRIDES
         direction = self.agent_dir
-        ahead = here + FRONT_FLAT_OFFSET[direction]
+        ahead = here + FRONT_FLAT_OFFSET.take(direction)
         grid = self.grid.reshape(-1)
-        front = grid.take(ahead)
+        outcome = actions * N_IDS
+        outcome += grid.take(ahead)  # what the action meets: (action, front object)
 
-        self.agent_dir = (direction + TURN_OF_ACTION[actions]) & 3
-
-        move = IS_FORWARD_ACTION[actions] & WALKABLE[front]
+        self.agent_dir = TURNED.take(direction * 4 + actions)
+        move = MOVES.take(outcome)
         here = np.where(move, ahead, here)
-        self.agent_pos += DIR_TO_VEC[direction] * move[:, None]
+        self.agent_pos += DIR_TO_VEC.take(direction, axis=0) * move[:, None]
 
-        picked = IS_PICKUP_ACTION[actions] & IS_OBJECT[front]
-        rewards = REWARD_OF[front] * picked
-        if picked.any():
-            grid[ahead[picked]] = EMPTY
+        rewards = PICKED_REWARD.take(outcome)
+        picked = PICKS.take(outcome)
+        if np.count_nonzero(picked):
+            taken = ahead[picked]
+            grid[taken] = EMPTY
+            words = self.words.reshape(-1)
+            words[taken] = (words[taken] & FORBIDDEN_BIT) | PACKED_ENCODING[EMPTY]
             self.objects_left -= picked
         self.steps += 1
         if self.reward_decay:
             rewards *= 1.0 - 0.9 * (self.steps / self.horizon)
 
-        costs = (self.forbidden.reshape(-1).take(here) & self.active).astype(np.float64)
+        costs = np.multiply(self.forbidden.reshape(-1).take(here), self.active, dtype=np.float64)
         self.violations += costs
 
-        if self.mode.any():
+        if np.count_nonzero(self.mode):
             touched = grid.take(here) == self.switch_entity
             self.active |= touched & (self.mode == MODE_AFTER)
             self.active &= ~(touched & (self.mode == MODE_BEFORE))
@@ -276,7 +390,8 @@ class HazardEngine:
         if self.max_steps is None:
             truncated = np.zeros(self.n_envs, dtype=bool)
         else:
-            truncated = (self.steps >= self.max_steps) & ~terminated
+            truncated = self.steps >= self.max_steps
+            truncated &= ~terminated
         return rewards, costs, terminated, truncated
 
     # ------------------------------------------------------------ observing
@@ -295,14 +410,22 @@ class HazardEngine:
             base, pos, direction, active = (self._flat_base[indices], self.agent_pos[indices],
                                             self.agent_dir[indices], self.active[indices])
         centre = base + (pos[:, 0] + PAD) * PADDED + (pos[:, 1] + PAD)
-        index = centre[:, None, None] + VIEW_FLAT_OFFSETS[direction]
-        ids = self.grid.reshape(-1).take(index)
-        ids[:, AGENT_VIEW_POS[0], AGENT_VIEW_POS[1]] = EMPTY
-        # Gather packed (type | colour << 8) words and view them as bytes: 2x faster than a (.., 3) table gather.
-        image = PACKED_ENCODING.take(ids).view(np.uint8).reshape(*ids.shape, 4)[..., :3]
-        mask = self.forbidden.reshape(-1).take(index)
-        mask &= active[:, None, None]
-        return image, mask.view(np.uint8)
+        index = VIEW_FLAT_OFFSETS.take(direction, axis=0)
+        index += centre[:, None, None]
+        # One gather of cell words, viewed as bytes: 0-2 are the image, 3 the forbidden flag.
+        words = self.words.reshape(-1).take(index)
+        as_bytes = words.view(np.uint8).reshape(*words.shape, 4)
+        mask = as_bytes[..., FORBIDDEN_BYTE] & active[:, None, None]
+        words[:, AGENT_VIEW_POS[0], AGENT_VIEW_POS[1]] = PACKED_ENCODING[EMPTY]
+        return as_bytes[..., :3], mask
+
+    def set_object(self, i: int, pos: tuple[int, int], obj: int) -> None:
+        """Put object id ``obj`` on cell ``pos`` (x, y) of slot ``i``'s map (hand-built situations in tests and
+        tools): keeps the observed cell words and the count of objects left in step."""
+        x, y = pos[0] + PAD, pos[1] + PAD
+        self.objects_left[i] += int(IS_OBJECT[obj]) - int(IS_OBJECT[self.grid[i, x, y]])
+        self.grid[i, x, y] = obj
+        self.words[i, x, y] = (self.words[i, x, y] & FORBIDDEN_BIT) | PACKED_ENCODING[obj]
 
     def object_map(self, i: int) -> np.ndarray:
         """The (13, 13) map of slot ``i`` (object ids, ``[x, y]``), a copy."""

@@ -138,7 +138,7 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
     # -------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.engine.rngs[0] = self.np_random
+        self.engine.reseed(0, self.np_random)
         self.engine.reset(0)
         obs, info = self._observe(), self._info(0.0)
         if self.render_mode == "human":

@@ -73,22 +73,24 @@ class HazardWorldVecEnv(VecEnv):
         rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(n_envs)]
         self.engine = HazardEngine(
             n_envs, self.sampler, rngs, MISSION_LENGTH, max_steps=max_episode_steps,
-            reward_decay=reward_decay, horizon=max_episode_steps,
+            reward_decay=reward_decay, horizon=max_episode_steps, prefetch=True,
         )
         super().__init__(n_envs, observation_space(), spaces.Discrete(4))
         self._actions = np.zeros(n_envs, dtype=np.int64)
-        self._static_info: list[dict[str, Any]] = [{} for _ in range(n_envs)]
+        # Per env, the info dict of its episode with the per-episode values filled in: a step copies it and
+        # sets the per-step values, which is the cheapest way CPython builds the dicts SB3 expects.
+        self._info_templates: list[dict[str, Any]] = [{} for _ in range(n_envs)]
         self._needs_reset = True
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self):
         for i, seed in enumerate(self._seeds):
             if seed is not None:
-                self.engine.rngs[i] = np.random.default_rng(seed)
+                self.engine.reseed(i, np.random.default_rng(seed))
         self._reset_seeds()
         self._reset_options()
         self.engine.reset_all()
-        self._update_static_info(range(self.num_envs))
+        self._update_info_templates(range(self.num_envs))
         self._needs_reset = False
         image, self._mask = self.engine.observe()
         self.reset_infos = [self._info(i, 0.0) for i in range(self.num_envs)]
@@ -98,11 +100,12 @@ class HazardWorldVecEnv(VecEnv):
         actions = np.asarray(actions).reshape(-1)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"HazardWorldVecEnv: got {actions.shape[0]} actions for {self.num_envs} envs")
-        if not np.issubdtype(actions.dtype, np.integer) and not np.all(np.mod(actions, 1) == 0):
+        as_int = actions.astype(np.int64)
+        not_integral = actions.dtype.kind not in "iu" and not np.array_equal(as_int, actions)
+        # One comparison checks both bounds: negative ids wrap to huge unsigned values.
+        if not_integral or np.count_nonzero(as_int.view(np.uint64) > 3):
             raise ValueError(f"HazardWorldVecEnv: actions must be integers in 0..3, got {actions!r}")
-        if actions.min() < 0 or actions.max() > 3:
-            raise ValueError(f"HazardWorldVecEnv: actions must be integers in 0..3, got {actions!r}")
-        self._actions = actions.astype(np.int64)
+        self._actions = as_int
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._needs_reset:
@@ -111,41 +114,50 @@ class HazardWorldVecEnv(VecEnv):
         rewards, costs, terminated, truncated = engine.step(self._actions)
         image, mask = engine.observe()
         dones = terminated | truncated
-        # One dict per env, as SB3 expects; the per-episode part is shared and merged in C.
-        infos = [
-            {"cost": cost, "violations": violations, "constraint_mask": env_mask, **static}
-            for cost, violations, env_mask, static in zip(costs.tolist(), engine.violations.tolist(), list(mask),
-                                                           self._static_info)
-        ]
-        if dones.any():
+        infos = []  # one dict per env, as SB3 expects: the hot loop of the step
+        for cost, violations, env_mask, template in zip(
+            costs.tolist(), engine.violations.tolist(), mask, self._info_templates
+        ):
+            info = template.copy()
+            info["cost"], info["violations"], info["constraint_mask"] = cost, violations, env_mask
+            infos.append(info)
+        if np.count_nonzero(dones):
             done_idx = np.flatnonzero(dones)
-            for i in done_idx:
-                infos[i]["terminal_observation"] = {"image": image[i].copy(), "mission": engine.mission_tokens[i].copy()}
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                infos[i]["constraint_mask"] = mask[i].copy()  # the row is overwritten by the new episode below
+            # Rows of fresh arrays (one gather each): the rows of image and mask are overwritten below.
+            last_images, last_missions, last_masks = image[done_idx], engine.mission_tokens[done_idx], mask[done_idx]
+            timed_out = (truncated[done_idx] & ~terminated[done_idx]).tolist()
+            for j, i in enumerate(done_idx.tolist()):
+                info = infos[i]
+                info["terminal_observation"] = {"image": last_images[j], "mission": last_missions[j]}
+                info["TimeLimit.truncated"] = timed_out[j]
+                info["constraint_mask"] = last_masks[j]
             engine.reset(done_idx)
-            self._update_static_info(done_idx)
+            self._update_info_templates(done_idx)
             # The returned observation of a finished env is the first of its next episode.
             image[done_idx], mask[done_idx] = engine.observe(done_idx)
             self._mask = mask
-            for i in done_idx:
+            for i in done_idx.tolist():
                 self.reset_infos[i] = self._info(i, 0.0)
         self._mask = mask
         obs = {"image": image, "mission": engine.mission_tokens.copy()}
         return obs, rewards.astype(np.float32), dones, infos
 
-    def _update_static_info(self, indices) -> None:
+    def _update_info_templates(self, indices) -> None:
         engine = self.engine
         for i in indices:
-            self._static_info[i] = {
+            self._info_templates[i] = {
+                "cost": 0.0,
                 "cost_limit": float(engine.cost_limit[i]),
+                "violations": 0.0,
+                "constraint_mask": None,
                 "mission": engine.missions[i],
                 "key": engine.constraints[i].key,
             }
 
     def _info(self, i: int, cost: float) -> dict[str, Any]:
-        return {"cost": cost, "violations": float(self.engine.violations[i]), "constraint_mask": self._mask[i],
-                **self._static_info[i]}
+        info = self._info_templates[i].copy()
+        info["cost"], info["violations"], info["constraint_mask"] = cost, float(self.engine.violations[i]), self._mask[i]
+        return info
 
     def close(self) -> None:
         return None

@@ -57,6 +57,8 @@ class PretrainSettings:
     :param word_dropout: probability that a training token is replaced by ``UNK`` (regularises the text
         encoders on a few hundred texts; cross-validated on the budgetary train split)
     :param seed: seed of everything
+    :param split_seed: seed of the held-out text split only (``None``: ``seed``), so models with different
+        ``seed`` can be compared on the same held-out texts
     :param threads: torch CPU threads (``None``: min(4, cores))
     :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
     :param active_weight: sequential: weight of the auxiliary BCE that supervises the memory's read-out
@@ -79,6 +81,7 @@ class PretrainSettings:
     val_trajectories: float = 0.1
     word_dropout: float = 0.1
     seed: int = 0
+    split_seed: int | None = None
     threads: int | None = None
     config: InterpreterConfig | None = None
     active_weight: float = 1.0
@@ -237,7 +240,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
 
     t0 = time.perf_counter()
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
-    fit_source, val_source = split_texts(source, s.val_fraction, s.seed)
+    fit_source, val_source = split_texts(source, s.val_fraction, s.seed if s.split_seed is None else s.split_seed)
     n_val = round(s.trajectories * s.val_trajectories) if val_source is not None else 0
     n_fit = s.trajectories - n_val
     vocabulary = Vocabulary.build(text for key in fit_source.keys for text in fit_source.texts(key))
