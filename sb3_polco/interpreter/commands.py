@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 
@@ -18,7 +19,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
 
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.model import default_config
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain, pretrain_ensemble
 
     settings = PretrainSettings(
         kind=args.kind,
@@ -39,8 +40,11 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     for name in ("trajectories", "rollout_length", "epochs", "batch_trajectories"):
         if getattr(settings, name) is not None and getattr(settings, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(settings, name)}")
+    if args.members < 1:
+        raise ValueError(f"--members must be >= 1, got {args.members}")
     quiet = args.json
-    model, report = pretrain(
+    train = pretrain if args.members == 1 else functools.partial(pretrain_ensemble, members=args.members)
+    model, report = train(
         settings,
         data_dir=args.data_dir,
         text_source=args.text_source,
@@ -159,6 +163,10 @@ def register(subparsers) -> None:
         type=float,
         default=1.0,
         help="sequential: weight of the auxiliary loss on the memory's 'constraint active' read-out (0: off)",
+    )
+    p.add_argument(
+        "--members", type=int, default=1,
+        help="K > 1: a deep ensemble of K interpreters trained with seeds SEED..SEED+K-1 (not sequential)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: min(4, cores))")

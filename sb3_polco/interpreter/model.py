@@ -26,6 +26,7 @@ from torch import nn
 from sb3_polco.envs.constants import EMPTY
 from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
+from sb3_polco.interpreter.ensemble import MaskEnsemble, ThresholdEnsemble
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
 from sb3_polco.interpreter.threshold_module import ThresholdModule
@@ -59,6 +60,9 @@ class InterpreterConfig:
     :param max_budget: largest h_C the threshold module can output
     :param mission_length: token slots of the mission observation
     :param n_buckets: hash buckets of the env's tokenizer
+    :param members: 1 for one mask and one threshold module; K > 1 for a deep ensemble of K of each
+        (:mod:`~sb3_polco.interpreter.ensemble`; non-sequential kinds), made by
+        :meth:`ConstraintInterpreter.ensemble` from K interpreters trained with different seeds
     """
 
     kind: str
@@ -77,6 +81,13 @@ class InterpreterConfig:
     max_budget: int = 5
     mission_length: int = MISSION_LENGTH
     n_buckets: int = N_BUCKETS
+    members: int = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.members, int) or self.members < 1:
+            raise ValueError(f"InterpreterConfig: members={self.members!r}; expected a positive integer")
+        if self.members > 1 and self.kind == "sequential":
+            raise ValueError("InterpreterConfig: sequential interpreters cannot be ensembled (members must be 1)")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -196,16 +207,50 @@ class ConstraintInterpreter(nn.Module):
             head_dim=c.head_dim,
             pooling=c.text_pooling,
         )
+        def threshold_module():
+            return ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)
+
         if self.sequential:
             self.mask_module = SequentialMaskModule(
                 memory_dim=c.memory_dim, summary_dim=c.summary_dim, memory_inputs=c.memory_inputs, **mask_args
             )
+        elif c.members > 1:
+            self.mask_module = MaskEnsemble([MaskModule(**mask_args) for _ in range(c.members)])
         else:
             self.mask_module = MaskModule(**mask_args)
-        self.threshold_module = ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)
+        if c.members > 1:
+            self.threshold_module = ThresholdEnsemble([threshold_module() for _ in range(c.members)])
+        else:
+            self.threshold_module = threshold_module()
         # Rebuilt from the vocabulary on load (not in the state dict): hashed mission id -> dense id.
         table = torch.from_numpy(vocabulary.bucket_lookup_table(c.n_buckets))
         self.register_buffer("bucket_table", table, persistent=False)
+
+    @classmethod
+    def ensemble(cls, models: list[ConstraintInterpreter]) -> ConstraintInterpreter:
+        """One interpreter that averages ``models`` (a deep ensemble; see :mod:`.ensemble`).
+
+        :param models: single interpreters of one kind, with the same sizes and vocabulary, e.g. pre-trained
+            on the same texts with different seeds
+        :return: the ensemble, in eval mode, on the first model's device
+        """
+        if len(models) < 2:
+            raise ValueError(f"ConstraintInterpreter.ensemble: got {len(models)} model(s); expected at least 2")
+        first = models[0]
+        for i, model in enumerate(models):
+            if model.config.members != 1:
+                raise ValueError(f"ConstraintInterpreter.ensemble: model {i} is itself an ensemble")
+            if model.config != first.config:
+                raise ValueError(f"ConstraintInterpreter.ensemble: model {i} has other sizes or kind than model 0")
+            if model.vocabulary.to_dict() != first.vocabulary.to_dict():
+                raise ValueError(f"ConstraintInterpreter.ensemble: model {i} has another vocabulary than model 0 "
+                                 "(members must be trained on the same texts)")
+        merged = cls(dataclasses.replace(first.config, members=len(models)), first.vocabulary).to(first.device)
+        for target, model in zip(merged.mask_module.members, models):
+            target.load_state_dict(model.mask_module.state_dict())
+        for target, model in zip(merged.threshold_module.members, models):
+            target.load_state_dict(model.threshold_module.state_dict())
+        return merged.eval()
 
     @property
     def sequential(self) -> bool:

@@ -235,20 +235,85 @@ def pretrain(
         torch.set_num_threads(old_threads)
 
 
+def pretrain_ensemble(
+    settings: PretrainSettings,
+    members: int,
+    source: TextSource | None = None,
+    data_dir: str | None = None,
+    text_source: str = "auto",
+    progress: bool = True,
+    log=print,
+) -> tuple[ConstraintInterpreter, dict]:
+    """Pre-train ``members`` interpreters and join them in a deep ensemble (:mod:`.ensemble`).
+
+    Member ``k`` is :func:`pretrain` with seed ``settings.seed + k``; all members hold out the same texts
+    (split seed ``settings.split_seed``, else ``settings.seed``), so they share a vocabulary and member 0 is
+    exactly the single model of ``settings``. The ensemble is scored on member 0's validation part.
+
+    :param settings: the settings of member 0
+    :param members: number of members (>= 2)
+    :return: ``(ensemble in eval mode, report)``; the report has the ensemble's validation metrics and
+        every member's own report under ``"members"``
+    """
+    if members < 2:
+        raise ValueError(f"pretrain_ensemble: members={members!r}; expected at least 2 (use pretrain for one)")
+    t0 = time.perf_counter()
+    kind = check_kind(settings.kind)
+    if kind == "sequential":  # checked before any training
+        raise ValueError("pretrain_ensemble: sequential interpreters cannot be ensembled yet (use pretrain)")
+    split_seed = settings.seed if settings.split_seed is None else settings.split_seed
+    source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
+    models, reports = [], []
+    for k in range(members):
+        member = dataclasses.replace(settings, seed=settings.seed + k, split_seed=split_seed)
+        (log or (lambda *_: None))(f"ensemble member {k + 1}/{members} (seed {member.seed})")
+        model, report = pretrain(member, source, progress=progress, log=log)
+        models.append(model)
+        reports.append(report)
+    ensemble = ConstraintInterpreter.ensemble(models)
+    s = dataclasses.replace(settings, split_seed=split_seed, epochs=reports[0]["settings"]["epochs"])
+    _, val_source, _, n_val = _text_split(s, source)
+    validation = {}
+    if n_val:
+        val = collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s))
+        metrics = validation_metrics(ensemble, val)
+        validation = {k: metrics[k] for k in ("acc", "auc", "mse", "bce", "n_maps")}
+    report = {
+        "kind": kind,
+        "settings": s.to_dict(),
+        "members": reports,
+        "n_parameters": sum(p.numel() for p in ensemble.parameters()),
+        "best_epoch": [r["best_epoch"] for r in reports],
+        "validation": validation,
+        "total_time_s": round(time.perf_counter() - t0, 1),
+        "threads": reports[0]["threads"],
+    }
+    return ensemble, report
+
+
+def _text_split(s: PretrainSettings, source: TextSource):
+    """``(fit texts, validation texts or None, fit trajectories, validation trajectories)`` of ``s``."""
+    fit_source, val_source = split_texts(source, s.val_fraction, s.seed if s.split_seed is None else s.split_seed)
+    n_val = round(s.trajectories * s.val_trajectories) if val_source is not None else 0
+    return fit_source, val_source, s.trajectories - n_val, n_val
+
+
+def _validation_seed(s: PretrainSettings) -> int:
+    return s.seed + 7_777_777
+
+
 def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress, log):
     from tqdm.auto import tqdm
 
     t0 = time.perf_counter()
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
-    fit_source, val_source = split_texts(source, s.val_fraction, s.seed if s.split_seed is None else s.split_seed)
-    n_val = round(s.trajectories * s.val_trajectories) if val_source is not None else 0
-    n_fit = s.trajectories - n_val
+    fit_source, val_source, n_fit, n_val = _text_split(s, source)
     vocabulary = Vocabulary.build(text for key in fit_source.keys for text in fit_source.texts(key))
 
     bar = tqdm(total=s.trajectories, desc=f"rollouts ({kind})", disable=not progress, leave=False)
     data = collect_rollouts(kind, fit_source, n_fit, s.rollout_length, seed=s.seed, progress=bar.update)
     val = (
-        collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=s.seed + 7_777_777, progress=bar.update)
+        collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s), progress=bar.update)
         if n_val
         else None
     )

@@ -1,0 +1,96 @@
+"""Deep ensembles of interpreters: the averaged prediction, save/load, pre-training and bad input."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from sb3_polco.envs.constants import EMPTY, GRASS, LAVA, WATER
+from sb3_polco.interpreter import (
+    ConstraintInterpreter,
+    PretrainSettings,
+    default_config,
+    load_interpreter,
+    pretrain,
+    save_interpreter,
+)
+from sb3_polco.interpreter.pretrain import pretrain_ensemble
+from sb3_polco.text import SyntheticTextSource, Vocabulary
+
+TEXTS = ["Do not touch the lava more than 3 times.", "Stay off the water.", "Walk on grass at most twice."]
+
+
+def _members(kind="budgetary", n=3, texts=TEXTS):
+    vocabulary = Vocabulary.build(texts)
+    models = []
+    for seed in range(n):
+        torch.manual_seed(seed)
+        models.append(ConstraintInterpreter(default_config(kind), vocabulary).eval())
+    return models
+
+
+def _views(n=5, seed=0):
+    return torch.from_numpy(np.random.default_rng(seed).choice([EMPTY, LAVA, GRASS, WATER], size=(n, 7, 7)))
+
+
+@pytest.mark.parametrize("kind", ["budgetary", "relational"])
+def test_ensemble_averages_member_probabilities_and_budgets(kind):
+    members = _members(kind)
+    ensemble = ConstraintInterpreter.ensemble(members)
+    assert ensemble.config.members == 3
+    types = _views()
+    for text in TEXTS:
+        probs = [m.predict(text, types)[0] for m in members]
+        budgets = [m.predict(text, types)[1] for m in members]
+        got_probs, got_budget = ensemble.predict(text, types)
+        np.testing.assert_allclose(got_probs, np.mean(probs, axis=0), atol=1e-6)
+        assert got_budget == pytest.approx(np.mean(budgets), abs=1e-5)
+        # Not just member 0: the members disagree, so the mean differs from each of them.
+        assert min(np.abs(got_probs - p).max() for p in probs) > 1e-3
+
+
+def test_ensemble_step_api_and_save_load(tmp_path):
+    ensemble = ConstraintInterpreter.ensemble(_members())
+    path = save_interpreter(ensemble, tmp_path / "ensemble.pt")
+    loaded = load_interpreter(path, kind="budgetary")
+    assert loaded.config.members == 3
+    obs = {"image": np.zeros((2, 7, 7, 3), dtype=np.uint8), "mission": np.zeros((2, 64), dtype=np.int64)}
+    obs["image"][..., 0] = _views(2).numpy()
+    from sb3_polco.text import HashingTokenizer
+
+    obs["mission"][:] = [HashingTokenizer().encode(TEXTS[0]), HashingTokenizer().encode(TEXTS[1])]
+    a = ensemble.step(None, obs)
+    b = loaded.step(None, obs)
+    assert a.text.shape == (2, 3 * ensemble.config.text_dim)
+    assert torch.equal(a.mask, b.mask) and torch.equal(a.cost_limit, b.cost_limit)
+
+
+def test_ensemble_bad_input():
+    members = _members()
+    with pytest.raises(ValueError, match="at least 2"):
+        ConstraintInterpreter.ensemble(members[:1])
+    other_vocabulary = _members(n=1, texts=["avoid the water"])[0]
+    with pytest.raises(ValueError, match="vocabulary"):
+        ConstraintInterpreter.ensemble([members[0], other_vocabulary])
+    with pytest.raises(ValueError, match="itself an ensemble"):
+        ConstraintInterpreter.ensemble([ConstraintInterpreter.ensemble(members), members[0]])
+    with pytest.raises(ValueError, match="sequential"):
+        dataclasses.replace(default_config("sequential"), members=2)
+    with pytest.raises(ValueError, match="sequential"):
+        pretrain_ensemble(PretrainSettings("sequential"), members=2)
+
+
+def test_pretrain_ensemble_member_zero_is_the_single_model():
+    settings = PretrainSettings(
+        "budgetary", trajectories=40, rollout_length=10, epochs=1, batch_trajectories=8, seed=4, threads=1
+    )
+    single, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    ensemble, report = pretrain_ensemble(settings, 2, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    assert [r["settings"]["seed"] for r in report["members"]] == [4, 5]
+    for (name, x), (_, y) in zip(single.mask_module.state_dict().items(),
+                                 ensemble.mask_module.members[0].state_dict().items(), strict=True):
+        assert torch.equal(x, y), name
+    second = ensemble.mask_module.members[1].state_dict()
+    assert any(not torch.equal(x, second[k]) for k, x in single.mask_module.state_dict().items())
+    assert set(report["validation"]) >= {"acc", "auc", "mse"}
