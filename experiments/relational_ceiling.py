@@ -7,8 +7,8 @@ random-policy trajectories (as Stage 1 and the Fig. 4a evaluation do), and for e
 whether its label follows from the visible cells (some visible entity cell within d: forbidden; every cell
 within d visible and none is the entity: allowed). The other cells are grouped by (d, number of unseen
 in-grid cells within d) and the majority label of each group is the best guess; the ceiling is the
-accuracy of that predictor. Counting only the unseen cells where the map generator can place a hazard
-(knowledge no view-only model has) makes it an upper bound on what a view-only interpreter can reach. Texts do not matter
+accuracy of that predictor, a lower bound of the ceiling. Counting only the unseen cells where the map
+generator can place a hazard (knowledge no view-only model has) gives an upper bound. Texts do not matter
 here, only the keys (uniform over entity and d).
 
     python experiments/relational_ceiling.py --trajectories 2000 --seed 0
@@ -55,9 +55,15 @@ def main() -> None:
 
     data = collect_rollouts("relational", SyntheticTextSource("relational"), args.trajectories, args.rollout_length,
                             seed=args.seed, record_states=True)
-    decided = total = outside = 0
-    groups: dict[tuple[int, int], list[int]] = defaultdict(lambda: [0, 0])  # (d, unseen) -> [allowed, forbidden]
-    per_d = defaultdict(lambda: [0, 0])  # d -> [decidable cells, cells]
+    total = outside = 0
+    # Two predictors: "view" counts every unseen in-grid cell within d (a view-only model that reads the text
+    # perfectly can do this: a lower bound of the ceiling); "generator" counts only the unseen cells where the
+    # map generator may place a hazard (relational maps keep hazards farther than d from the agent's start and
+    # every object), knowledge no view-only model has. Given it, unseen cells hold the entity independently, so
+    # thresholding their number is Bayes optimal: an upper bound on every view-only model.
+    decided = {"view": 0, "generator": 0}
+    groups = {name: defaultdict(lambda: [0, 0]) for name in decided}  # (d, unseen) -> [allowed, forbidden]
+    per_d = defaultdict(lambda: [0, 0])  # d -> [cells decidable from the view alone, cells]
     for i, key in enumerate(data.keys):
         constraint = parse_key("relational", key)
         d, entity = constraint.distance, HAZARDS[constraint.entity]
@@ -79,46 +85,48 @@ def main() -> None:
         # The rule above is the env's: it reproduces the recorded ground-truth masks exactly.
         assert np.array_equal(label & inside_view, data.masks[i][valid].astype(bool)), key
         known_forbidden = (entity_near & seen_near).any(-1)
-        # Optimistic variant: also told which unseen cells the map generator could have put a hazard on
-        # (relational maps keep hazards farther than d from the agent's start and from every object).
-        # Given that, unseen cells hold the entity independently, so thresholding their number is Bayes
-        # optimal and the resulting accuracy bounds every view-only model from above.
         could_hold = _hazard_cells_possible(data.grids[i], pos[0], d)
-        unseen = (in_grid & ~seen_near & could_hold[nx, ny]).sum(-1)
-        certain = known_forbidden | (unseen == 0)
+        unseen_by = {"view": (in_grid & ~seen_near).sum(-1),
+                     "generator": (in_grid & ~seen_near & could_hold[nx, ny]).sum(-1)}
         # Only view cells inside the grid can be forbidden (cells outside read as wall); the Fig. 4a accuracy
         # scores all 49 cells, the outside ones always right.
         cells = inside_view
-        decided += int((certain & cells).sum())
         total += int(cells.sum())
         outside += int((~inside_view).sum())
-        per_d[d][0] += int((certain & cells).sum())
-        per_d[d][1] += int(cells.sum())
-        guess = cells & ~certain
-        for k in np.unique(unseen[guess]):
-            sel = guess & (unseen == k)
-            groups[(d, int(k))][1] += int(label[sel].sum())
-            groups[(d, int(k))][0] += int((~label[sel]).sum())
-    guessed_right = sum(max(counts) for counts in groups.values())
-    ceiling = (decided + guessed_right) / total
-    ceiling_all = (decided + guessed_right + outside) / (total + outside)
+        for name, unseen in unseen_by.items():
+            certain = known_forbidden | (unseen == 0)
+            decided[name] += int((certain & cells).sum())
+            if name == "view":
+                per_d[d][0] += int((certain & cells).sum())
+                per_d[d][1] += int(cells.sum())
+            guess = cells & ~certain
+            for k in np.unique(unseen[guess]):
+                sel = guess & (unseen == k)
+                groups[name][(d, int(k))][1] += int(label[sel].sum())
+                groups[name][(d, int(k))][0] += int((~label[sel]).sum())
+    ceilings = {}
+    for name in decided:
+        right = decided[name] + sum(max(counts) for counts in groups[name].values())
+        ceilings[name] = {"on_grid_cells": right / total, "all_49_cells": (right + outside) / (total + outside)}
     report = {
         "trajectories": args.trajectories,
-        "cells": total,
-        "decidable_fraction": decided / total,
-        "ceiling_accuracy": ceiling,
-        "ceiling_accuracy_all_49_cells": ceiling_all,
-        "decidable_fraction_by_d": {d: c[0] / c[1] for d, c in sorted(per_d.items())},
-        "guess_groups": {f"d={d},unseen={k}": {"allowed": a, "forbidden": f} for (d, k), (a, f) in sorted(groups.items())},
+        "cells_on_grid": total,
+        "decidable_from_view": decided["view"] / total,
+        "decidable_from_view_by_d": {d: c[0] / c[1] for d, c in sorted(per_d.items())},
+        "ceiling_lower_bound": ceilings["view"],
+        "ceiling_upper_bound": ceilings["generator"],
     }
     if args.json:
         print(json.dumps(report, indent=1))
-    else:
-        print(f"view cells on the grid: {total:,}; decidable from the view: {decided / total:.4f}; "
-              f"Bayes ceiling of cell accuracy: {ceiling:.4f} (all 49 cells, as Fig. 4a scores: {ceiling_all:.4f})")
-        for d, (a, b) in sorted(per_d.items()):
-            print(f"  d={d}: decidable {a / b:.4f}")
-
+        return
+    print(f"view cells on the grid: {total:,}; decidable from the view: {report['decidable_from_view']:.4f}")
+    for name, label in (("ceiling_lower_bound", "lower bound (view-only predictor)"),
+                        ("ceiling_upper_bound", "upper bound (told where hazards can be)")):
+        c = report[name]
+        print(f"Bayes ceiling of cell accuracy, {label}: {c['on_grid_cells']:.4f} on grid cells, "
+              f"{c['all_49_cells']:.4f} over all 49 cells (as Fig. 4a scores)")
+    for d, fraction in report["decidable_from_view_by_d"].items():
+        print(f"  d={d}: decidable from the view {fraction:.4f}")
 
 if __name__ == "__main__":
     main()
