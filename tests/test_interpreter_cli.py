@@ -128,3 +128,19 @@ def test_errors_are_reported_not_raised(tiny_model, tmp_path, capsys):
         == 2
     )
     assert "not found" in capsys.readouterr().err
+
+
+def test_pretrain_members_writes_an_ensemble(tmp_path, capsys):
+    from sb3_polco.interpreter import load_interpreter
+
+    out = tmp_path / "ensemble.pt"
+    argv = ["pretrain", "--kind", "budgetary", "--text-source", "synthetic", "--out", str(out), "--trajectories", "30",
+            "--rollout-length", "10", "--epochs", "1", "--batch-trajectories", "8", "--threads", "1", "--members", "2",
+            "--json"]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert [member["settings"]["seed"] for member in report["members"]] == [0, 1]
+    assert load_interpreter(out, kind="budgetary").config.members == 2
+    zero = [str(tmp_path / "zero.pt") if arg == str(out) else arg for arg in argv[:-3]] + ["--members", "0"]
+    assert main(zero) == 2 and not (tmp_path / "zero.pt").exists()
+    assert "--members must be >= 1" in capsys.readouterr().err
