@@ -31,7 +31,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         active_weight=args.active_weight,
         config=(
             dataclasses.replace(default_config(args.kind), memory_inputs=args.sequential_memory)
-            if args.sequential_memory != "cells"
+            if args.sequential_memory is not None
             else None
         ),
         seed=args.seed,
@@ -151,12 +151,13 @@ def register(subparsers) -> None:
     p.add_argument("--rollout-length", type=int, default=200)
     p.add_argument("--epochs", type=int, default=None, help="passes over the data (default: per kind)")
     p.add_argument("--batch-trajectories", type=int, default=32)
-    p.add_argument("--lr", type=float, default=1e-2, help="learning rate of the mask module")
+    p.add_argument("--lr", type=float, default=None,
+                   help="learning rate of the mask module (default: per kind, 1e-2; sequential 3e-3)")
     p.add_argument(
         "--sequential-memory",
-        default="cells",
+        default=None,
         choices=("cells", "latch"),
-        help="sequential: memory of the mask module (latch: experimental, see docs/INTERPRETER.md)",
+        help="sequential: memory of the mask module (default latch; cells: the LSTM memory, see docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--active-weight",

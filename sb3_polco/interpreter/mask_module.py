@@ -134,16 +134,16 @@ class SequentialMaskModule(MaskModule):
 
     ``memory_inputs`` picks the memory:
 
-    * ``"cells"`` (the default, the measured model): the LSTM described above.
-    * ``"latch"`` (experimental): M̂_C = P(cell is the avoided entity | cell type, text) * P(active), with
-      P(active) from an explicit latch instead of the LSTM: per step a small MLP of the own cell's type
-      (one-hot) and the memory's own text vector (appended to the tiled one by :meth:`encode_text`) gives
-      the probability that the agent stands on the trigger; the log-probability that it has not yet done so
-      is summed over the episode (kept in ``hidden[0][0, :, 0]``, the rest of ``hidden`` is zero), and a
-      text-only "after" probability turns it into P(active). Pre-training can supervise P(active) with the
-      env's flag (:meth:`forward` with ``return_active=True``). At a reduced budget (1,500 trajectories,
-      8 epochs, lr 3e-3) it beat ``"cells"`` on the validation part; not yet measured at the default
-      budget (docs/INTERPRETER.md).
+    * ``"cells"`` (the first measured model): the LSTM described above.
+    * ``"latch"`` (``default_config("sequential")`` since session 3): M̂_C = P(cell is the avoided entity |
+      cell type, text) * P(active), with P(active) from an explicit latch instead of the LSTM: per step a
+      small MLP of the own cell's type (one-hot) and the memory's own text vector (appended to the tiled one
+      by :meth:`encode_text`) gives the probability that the agent stands on the trigger; the
+      log-probability that it has not yet done so is summed over the episode (kept in
+      ``hidden[0][0, :, 0]``, the rest of ``hidden`` is zero), and a text-only "after" probability turns it
+      into P(active). Pre-training supervises P(active) with the env's flag (:meth:`forward` with
+      ``return_active=True``). At the default budget it beat ``"cells"`` on every validation figure
+      (docs/INTERPRETER.md).
 
     :param memory_dim: LSTM size
     :param summary_dim: size of the per-step LSTM input

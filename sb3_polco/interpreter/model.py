@@ -52,9 +52,9 @@ class InterpreterConfig:
     :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
-    :param memory_inputs: sequential only: "cells" (the LSTM memory, the default) or "latch" (experimental:
-        entity mask times a latched "constraint active" probability, see
-        :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`); files saved without this field
+    :param memory_inputs: sequential only: "latch" (:func:`default_config`'s: entity mask times a latched
+        "constraint active" probability) or "cells" (the LSTM memory of the first measured model), see
+        :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`; files saved without this field
         load as "cells"
     :param threshold_dim: hidden size of the threshold module's dense layers
     :param max_budget: largest h_C the threshold module can output
@@ -120,6 +120,9 @@ def default_config(kind: str) -> InterpreterConfig:
     check_kind(kind)
     if kind == "relational":
         return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3])
+    if kind == "sequential":
+        # The latch beat the LSTM memory on the validation part at the default budget (docs/INTERPRETER.md).
+        return InterpreterConfig(kind, memory_inputs="latch")
     return InterpreterConfig(kind)
 
 

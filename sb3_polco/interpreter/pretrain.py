@@ -35,6 +35,8 @@ from sb3_polco.text import TextSource, Vocabulary, make_text_source
 
 #: default number of epochs per kind (chosen on the validation part and the 10-minute budget)
 DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 12, "sequential": 8}
+#: default mask learning rate per kind: the sequential latch memory collapsed to "all allowed" at 1e-2
+DEFAULT_LR = {"budgetary": 1e-2, "lavawall": 1e-2, "relational": 1e-2, "sequential": 3e-3}
 
 
 @dataclass
@@ -48,8 +50,9 @@ class PretrainSettings:
     :param batch_trajectories: trajectories per gradient step
     :param steps_per_trajectory: non-sequential kinds: observations drawn from each trajectory per step
     :param chunk_length: sequential: truncated-BPTT chunk length
-    :param lr: Adam learning rate of the mask module (cosine decay to 0 over training); at 3e-3 the
-        relational mask sat for many epochs on a text-blind solution
+    :param lr: Adam learning rate of the mask module (cosine decay to 0 over training; ``None``:
+        :data:`DEFAULT_LR` of the kind); at 3e-3 the relational mask sat for many epochs on a text-blind
+        solution, at 1e-2 the sequential latch memory collapsed
     :param threshold_lr: Adam learning rate of the threshold module (chosen by 5-fold cross-validation
         on the budgetary train split)
     :param val_fraction: fraction of each key's texts held out for validation
@@ -75,7 +78,7 @@ class PretrainSettings:
     batch_trajectories: int = 32
     steps_per_trajectory: int = 16
     chunk_length: int = 50
-    lr: float = 1e-2
+    lr: float | None = None
     threshold_lr: float = 3e-3
     val_fraction: float = 0.1
     val_trajectories: float = 0.1
@@ -224,6 +227,7 @@ def pretrain(
     """
     kind = check_kind(settings.kind)
     s = settings if settings.epochs is not None else dataclasses.replace(settings, epochs=DEFAULT_EPOCHS[kind])
+    s = s if s.lr is not None else dataclasses.replace(s, lr=DEFAULT_LR[kind])
     if s.trajectories < 2 or s.epochs < 1 or s.rollout_length < 1:
         raise ValueError("pretrain: need trajectories >= 2, epochs >= 1 and rollout_length >= 1")
     log = log or (lambda *_: None)
