@@ -20,18 +20,14 @@ import torch
 
 from sb3_polco.interpreter.dataset import collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
-from sb3_polco.interpreter.metrics import interpreter_metrics
-from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+from sb3_polco.interpreter.pretrain import PretrainSettings, prediction_metrics, pretrain
 from sb3_polco.interpreter.text_source import split_texts
 from sb3_polco.text import make_text_source
 from sb3_polco.utils import atomic_write_bytes
 
 
 def score(probs, cost_pred, data) -> dict:
-    metrics = interpreter_metrics(probs, data.masks, data.valid, cost_pred, data.cost_limits)
-    p = np.clip(probs[data.valid], 1e-7, 1 - 1e-7)
-    m = data.masks[data.valid].astype(bool)
-    metrics["bce"] = float(-np.mean(np.where(m, np.log(p), np.log1p(-p))))
+    metrics = prediction_metrics(probs, cost_pred, data)
     return {k: metrics[k] for k in ("acc", "auc", "mse", "bce")}
 
 

@@ -188,6 +188,16 @@ def validation_metrics(model: ConstraintInterpreter, data: RolloutData) -> dict:
     :param data: held-out trajectories
     """
     probs, cost_pred = predict_rollouts(model, data)
+    return prediction_metrics(probs, cost_pred, data)
+
+
+def prediction_metrics(probs: np.ndarray, cost_pred: np.ndarray, data: RolloutData) -> dict:
+    """:func:`validation_metrics` of given predictions (e.g. an average of several models').
+
+    :param probs: (N, T, 7, 7) M̂_C probabilities of ``data``'s observations
+    :param cost_pred: (N,) ĥ_C
+    :param data: the trajectories
+    """
     metrics = interpreter_metrics(probs, data.masks, data.valid, cost_pred, data.cost_limits)
     p = np.clip(probs[data.valid], 1e-7, 1 - 1e-7)
     m = data.masks[data.valid].astype(bool)
