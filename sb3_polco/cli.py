@@ -79,7 +79,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 #: the ``polco train`` options that are TrainSettings fields (same names); one given overrides the config file
 _TRAIN_OPTIONS = ("env", "algo", "policy", "timesteps", "n_envs", "seed", "data_dir", "text_source", "interpreter",
-                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out")
+                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out", "trained_agent")
 
 
 def _train_settings(args: argparse.Namespace):
@@ -196,6 +196,9 @@ def _add_train_parser(sub) -> None:
                        help="Stage-1 budget when pre-training here (default: 5000)")
     train.add_argument("--eval-episodes", type=positive_int, default=None, help="(default: 1000)")
     train.add_argument("--out", default=None, help="run folder (default: runs/<env>-<algo>-<policy>-s<seed>)")
+    train.add_argument("-i", "--trained-agent", default=None, metavar="MODEL",
+                       help="continue training this model.zip for --timesteps more steps (keeps its interpreter "
+                            "and hyperparameters; --algo, --policy and --n-envs must match it)")
     train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
     train.add_argument("--json", action="store_true")
     train.set_defaults(func=_cmd_train)

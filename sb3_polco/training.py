@@ -50,6 +50,9 @@ class TrainSettings:
     :param env_kwargs: extra :class:`~sb3_polco.envs.HazardWorldVecEnv` arguments for the training and test envs
         (``n_walls``, ``gap_size`` for Lavawall, ...)
     :param out: the run folder
+    :param trained_agent: a ``model.zip`` to continue training (as rl-zoo's ``--trained-agent``): its policy,
+        interpreter and hyperparameters are kept, ``timesteps`` more steps are taken on top of the model's, and the
+        envs are seeded from ``seed`` and the model's step count, so the new leg sees new episodes
     """
 
     env: str = "HazardWorld-Budgetary-v0"
@@ -68,6 +71,7 @@ class TrainSettings:
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     out: str | None = None
+    trained_agent: str | None = None
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
@@ -89,6 +93,14 @@ class TrainSettings:
         for name in ("algo_kwargs", "policy_kwargs", "env_kwargs"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name} must be a mapping, got {type(getattr(self, name)).__name__}")
+        if self.trained_agent is not None:
+            if not Path(self.trained_agent).is_file():
+                raise FileNotFoundError(f"trained agent {self.trained_agent!r} not found")
+            # The saved model already fixes these; silently ignoring them would mislead.
+            for name in ("interpreter", "ground_truth", "algo_kwargs", "policy_kwargs"):
+                if getattr(self, name):
+                    raise ValueError(f"{name}={getattr(self, name)!r} cannot be combined with trained_agent: "
+                                     "a trained agent keeps its own interpreter, inputs and hyperparameters")
 
     @property
     def run_name(self) -> str:
@@ -143,8 +155,12 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     model_path = out / "model.zip"
     if model_path.exists() and not overwrite:
         raise FileExistsError(f"{model_path} exists; pass --overwrite to train again")
+    model, env_seed = None, settings.seed
+    if settings.trained_agent is not None:
+        model = _load_trained_agent(settings)
+        env_seed = continuation_seed(settings.seed, model.num_timesteps)
     # Building the env reads and checks the text files before anything is written.
-    env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=settings.seed, split="train",
+    env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=env_seed, split="train",
                             data_dir=settings.data_dir, text_source=settings.text_source, **settings.env_kwargs)
     HazardWorldVecEnv(settings.kind, 1, split="test", data_dir=settings.data_dir, text_source=settings.text_source,
                       **settings.env_kwargs)
@@ -153,23 +169,17 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     torch.manual_seed(settings.seed)
     timings: dict[str, float] = {}
 
-    policy_kwargs = dict(settings.policy_kwargs)
-    if settings.policy == "PolcoPolicy":
-        if settings.ground_truth:
-            policy_kwargs["ground_truth"] = True
-        else:
-            policy_kwargs["interpreter"] = settings.interpreter or _pretrain(settings, out, progress, log, timings)
-
-    algo_kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // settings.n_envs)}
-    if settings.algo != "trpo":
-        algo_kwargs.update(COST_ALGO_KWARGS)
-    algo_kwargs.update(settings.algo_kwargs)
-    model = algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
-                                      tensorboard_log=str(out / "tb"), **algo_kwargs)
+    if model is None:
+        model = _new_model(settings, env, out, progress, log, timings)
+    else:
+        model.set_env(env)
+        model.set_random_seed(env_seed)
+        model.tensorboard_log = str(out / "tb")
     from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
 
     start = time.perf_counter()
     model.learn(settings.timesteps, progress_bar=progress, tb_log_name=settings.run_name,
+                reset_num_timesteps=settings.trained_agent is None,
                 callback=HyperparameterSummaryCallback(settings=settings))
     timings["train_s"] = time.perf_counter() - start
     _save_model_atomically(model, model_path)
@@ -183,6 +193,48 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     summary.update({"settings": asdict(settings), "timings": timings, "timesteps": model.num_timesteps})
     _write_json(out / "eval.json", summary)
     return summary
+
+
+def _new_model(settings: TrainSettings, env, out: Path, progress: bool, log, timings: dict):
+    policy_kwargs = dict(settings.policy_kwargs)
+    if settings.policy == "PolcoPolicy":
+        if settings.ground_truth:
+            policy_kwargs["ground_truth"] = True
+        else:
+            policy_kwargs["interpreter"] = settings.interpreter or _pretrain(settings, out, progress, log, timings)
+
+    algo_kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // settings.n_envs)}
+    if settings.algo != "trpo":
+        algo_kwargs.update(COST_ALGO_KWARGS)
+    algo_kwargs.update(settings.algo_kwargs)
+    return algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
+                                          tensorboard_log=str(out / "tb"), **algo_kwargs)
+
+
+def continuation_seed(seed: int, num_timesteps: int) -> int:
+    """The env and torch seed of a run continuing a model at ``num_timesteps``: from both, so a continued leg
+    neither replays the first leg's episodes nor depends on anything but the seed."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([seed, num_timesteps]).generate_state(1)[0])
+
+
+def _load_trained_agent(settings: TrainSettings):
+    """The model to continue, checked against the settings (it must be the algorithm, policy and size asked for)."""
+    path = settings.trained_agent
+    try:
+        model = algorithm_class(settings.algo).load(path, device="cpu")
+    except Exception as error:  # a zip that is not an SB3 model, or one of another algorithm
+        raise ValueError(f"trained agent {path!r} cannot be loaded as a {settings.algo} model: {error}") from error
+    policy = type(model.policy).__name__
+    if policy != settings.policy:
+        raise ValueError(f"trained agent {path!r} has policy {policy}; pass --policy {policy}")
+    if model.n_envs != settings.n_envs:
+        raise ValueError(f"trained agent {path!r} was trained with n_envs={model.n_envs}, not {settings.n_envs}: "
+                         "its rollout buffer is sized for that many envs")
+    if getattr(model.policy, "ground_truth", False):
+        settings.ground_truth = True  # recorded in run.json; the model reads the env's true M_C and h_C
+    return model
 
 
 def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: dict) -> str:

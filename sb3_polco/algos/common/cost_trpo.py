@@ -126,6 +126,8 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         self.cost_limit_info_key = cost_limit_info_key
         self.estimated_cost_info_key = estimated_cost_info_key
         self.estimated_cost_limit_info_key = estimated_cost_limit_info_key
+        # Saved with the model, so `load` can tell a PCPO zip from a TRPO or FPO one (they share attributes).
+        self.algorithm_name = type(self).__name__
         if _init_setup_model:
             self._setup_model()
 

@@ -72,12 +72,18 @@ class PolcoSupportMixin:
     @classmethod
     def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True,
              **kwargs):
-        """SB3's ``load``; a raw env is wrapped for a PolcoPolicy (its observation space lacks the POLCO keys)."""
+        """SB3's ``load``; a raw env is wrapped for a PolcoPolicy (its observation space lacks the POLCO keys).
+
+        Raises ``ValueError`` for a model saved by another of our algorithms (``TRPO.load`` of a PCPO zip).
+        """
         if env is not None:
             env = cls._wrap_env(env, verbose=0)
             kwargs["n_envs"] = env.num_envs  # sizes the rollout buffer, as SB3's load does for its env
         model = super().load(path, env=None, device=device, custom_objects=custom_objects,
                              print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        saved = getattr(model, "algorithm_name", cls.__name__)  # models saved before the name was kept lack it
+        if saved != cls.__name__:
+            raise ValueError(f"{path} holds a {saved} model, not {cls.__name__}: load it with {saved}.load")
         if env is not None:
             model.set_env(env, force_reset=force_reset)
         return model

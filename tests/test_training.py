@@ -1,0 +1,61 @@
+"""``training.train`` continuing a saved model (``polco train --trained-agent``), on tiny budgets."""
+
+import pytest
+import torch
+
+from sb3_polco import PCPO, TRPO
+from sb3_polco.training import TrainSettings, continuation_seed, train
+
+TINY = dict(n_envs=2, timesteps=64, eval_episodes=2, text_source="synthetic")
+
+
+def _params(path):
+    return {k: v.clone() for k, v in PCPO.load(path, device="cpu").policy.state_dict().items()}
+
+
+@pytest.fixture(scope="module")
+def first_leg(tmp_path_factory):
+    out = tmp_path_factory.mktemp("first")
+    summary = train(TrainSettings(ground_truth=True, algo_kwargs={"n_steps": 32, "batch_size": 32}, out=str(out),
+                                  **TINY), progress=False)
+    return out / "model.zip", summary
+
+
+def test_continuing_adds_steps_and_keeps_the_model_settings(first_leg, tmp_path):
+    model_path, first = first_leg
+    runs = []
+    for name in ("a", "b"):
+        settings = TrainSettings(trained_agent=str(model_path), out=str(tmp_path / name), **TINY)
+        runs.append(train(settings, progress=False))
+    assert runs[0]["timesteps"] == first["timesteps"] + 64
+    assert runs[0]["settings"]["ground_truth"] is True  # taken from the model, recorded in run.json/eval.json
+    continued = PCPO.load(tmp_path / "a" / "model.zip", device="cpu")
+    assert continued.n_steps == 32 and continued.policy.ground_truth
+    before, after, again = _params(model_path), _params(tmp_path / "a" / "model.zip"), _params(
+        tmp_path / "b" / "model.zip")
+    assert any(not torch.equal(before[k], after[k]) for k in before)  # it trained
+    assert all(torch.equal(after[k], again[k]) for k in after)  # deterministic for the seed
+    assert runs[0]["overall"] == runs[1]["overall"]
+
+
+def test_continuation_seed_depends_on_seed_and_steps():
+    assert continuation_seed(0, 100) == continuation_seed(0, 100)
+    assert len({continuation_seed(0, 100), continuation_seed(1, 100), continuation_seed(0, 200), 0}) == 4
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"n_envs": 3}, "n_envs=2"),
+    ({"algo": "trpo"}, "holds a PCPO model"),
+    ({"policy": "CFPolicy"}, "has policy PolcoPolicy"),
+    ({"algo_kwargs": {"n_steps": 8}}, "cannot be combined with trained_agent"),
+])
+def test_a_mismatched_continuation_is_refused_before_writing(first_leg, tmp_path, change, message):
+    settings = TrainSettings(**{**TINY, "trained_agent": str(first_leg[0]), "out": str(tmp_path / "run"), **change})
+    with pytest.raises(ValueError, match=message):
+        train(settings, progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_loading_with_another_algorithm_names_the_saved_one(first_leg):
+    with pytest.raises(ValueError, match="holds a PCPO model, not TRPO"):
+        TRPO.load(first_leg[0])
