@@ -29,6 +29,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         batch_trajectories=args.batch_trajectories,
         lr=args.lr,
         active_weight=args.active_weight,
+        entity_permutations=args.entity_permutations,
         config=(
             dataclasses.replace(default_config(args.kind), memory_inputs=args.sequential_memory)
             if args.sequential_memory is not None
@@ -164,6 +165,10 @@ def register(subparsers) -> None:
         type=float,
         default=1.0,
         help="sequential: weight of the auxiliary loss on the memory's 'constraint active' read-out (0: off)",
+    )
+    p.add_argument(
+        "--entity-permutations", action="store_true",
+        help="also fit on each train text with its hazards permuted and its key relabelled (docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--members", type=int, default=1,

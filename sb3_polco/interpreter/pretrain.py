@@ -26,6 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from sb3_polco.envs.constraint import check_kind
+from sb3_polco.interpreter.augment import augment_entity_permutations
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
 from sb3_polco.interpreter.metrics import interpreter_metrics
@@ -67,6 +68,8 @@ class PretrainSettings:
     :param active_weight: sequential: weight of the auxiliary BCE that supervises the memory's read-out
         (P(active)) with the env's per-step "constraint active" flag (0: off; used only by the experimental
         ``memory_inputs="latch"`` memory)
+    :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
+        relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are)
     :param shuffle_labels: sanity check only: pair each trajectory's views with another trajectory's
         masks and budget, which destroys what there is to learn
     """
@@ -88,6 +91,7 @@ class PretrainSettings:
     threads: int | None = None
     config: InterpreterConfig | None = None
     active_weight: float = 1.0
+    entity_permutations: bool = False
     shuffle_labels: bool = False
     extra: dict = field(default_factory=dict)
 
@@ -308,6 +312,8 @@ def pretrain_ensemble(
 def _text_split(s: PretrainSettings, source: TextSource):
     """``(fit texts, validation texts or None, fit trajectories, validation trajectories)`` of ``s``."""
     fit_source, val_source = split_texts(source, s.val_fraction, s.seed if s.split_seed is None else s.split_seed)
+    if s.entity_permutations:
+        fit_source = augment_entity_permutations(fit_source, s.seed)
     n_val = round(s.trajectories * s.val_trajectories) if val_source is not None else 0
     return fit_source, val_source, s.trajectories - n_val, n_val
 

@@ -1,0 +1,98 @@
+"""Entity-permutation augmentation of the Stage-1 texts (sb3_polco.interpreter.augment)."""
+
+import numpy as np
+import pytest
+
+from sb3_polco.interpreter.augment import (
+    augment_entity_permutations,
+    binomial_tail,
+    entity_lexicon,
+    permute_text,
+    permuted_key,
+)
+from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+from sb3_polco.interpreter.text_source import DictTextSource
+
+TEMPLATES = ("do not touch {e} more than {h} times", "Avoid the {e} {h} times at most", "{e} only {h} times")
+
+
+def toy_budgetary() -> dict[str, list[str]]:
+    texts = {f"{e}{h}": [t.format(e=e, h=h) for t in TEMPLATES] for e in ("lava", "grass", "water") for h in range(3)}
+    texts["lava1"] += ["never step in lavva more than 1 times"]  # misspelt: must not be permuted
+    texts["lava2"] += ["magma is fine 2 times"]  # a synonym too rare to be significant
+    return texts
+
+
+def test_binomial_tail_against_hand_values():
+    assert binomial_tail(3, 3, 0.5) == pytest.approx(0.125)
+    assert binomial_tail(2, 3, 0.5) == pytest.approx(0.5)
+    assert binomial_tail(0, 4, 0.3) == pytest.approx(1.0)
+
+
+def test_lexicon_keeps_only_significant_pure_words():
+    lexicon = entity_lexicon(toy_budgetary(), "budgetary")
+    # "lava": 9 texts, all lava keys, (1/3)^9 ≈ 5e-5; "magma", "lavva": one text each; "times": every key
+    assert {e: dict(words) for e, words in lexicon.items()} == {"lava": {"lava": 9}, "grass": {"grass": 9},
+                                                                 "water": {"water": 9}}
+
+
+def test_a_chance_word_in_sequential_texts_is_not_an_entity_word():
+    # 4 of the 6 keys involve lava: "already" in three lava texts has tail (2/3)^3 ≈ 0.3
+    texts = {"alavagrass": ["after lava already avoid grass"] * 1 + ["after lava avoid grass"] * 4,
+             "agrasslava": ["after grass already avoid lava"] + ["after grass avoid lava"] * 4,
+             "awaterlava": ["after water already avoid lava"] + ["after water avoid lava"] * 4,
+             "alavawater": ["after lava avoid water"] * 5,
+             "agrasswater": ["after grass avoid water"] * 5, "awatergrass": ["after water avoid grass"] * 5}
+    lexicon = entity_lexicon(texts, "sequential", max_p_value=0.05)
+    assert "already" not in lexicon["lava"]
+    assert set(lexicon["lava"]) == {"lava"}
+
+
+def test_permuted_keys():
+    rotate = {"lava": "water", "water": "grass", "grass": "lava"}
+    assert permuted_key("sequential", "alavagrass", rotate) == "awaterlava"
+    assert permuted_key("sequential", "bgrasswater", rotate) == "blavagrass"
+    assert permuted_key("budgetary", "lava5", rotate) == "water5"
+    assert permuted_key("relational", "grass0", rotate) == "lava0"
+
+
+def test_permute_text_swaps_entity_words_and_keeps_case():
+    lexicon = entity_lexicon(toy_budgetary(), "budgetary")
+    swap = {"lava": "grass", "grass": "lava", "water": "water"}
+    out = permute_text("Lava first, then grass; water and lavva stay.", swap, lexicon, np.random.default_rng(0))
+    assert out == "Grass first, then lava; water and lavva stay."
+
+
+def test_augmented_source_relabels_and_skips_texts_it_cannot_read():
+    source = DictTextSource("budgetary", toy_budgetary(), "train")
+    augmented = augment_entity_permutations(source, seed=0)
+    assert "do not touch lava more than 1 times" in augmented.texts("lava1")  # originals kept
+    assert augmented.texts("water1").count("do not touch water more than 1 times") == 1  # no duplicates
+    all_texts = [t for key in augmented.keys for t in augmented.texts(key)]
+    assert all_texts.count("never step in lavva more than 1 times") == 1  # not permuted: "lavva" is unknown
+    assert all_texts.count("magma is fine 2 times") == 1
+    # every permuted text names its new key's hazard
+    for key in augmented.keys:
+        entity = key.rstrip("0123456789")
+        for text in augmented.texts(key):
+            if "lavva" not in text and "magma" not in text:
+                assert entity in text.lower(), (key, text)
+    again = augment_entity_permutations(source, seed=0)
+    assert {k: again.texts(k) for k in again.keys} == {k: augmented.texts(k) for k in augmented.keys}
+
+
+def test_augmentation_needs_words_for_every_hazard():
+    texts = {k: v for k, v in toy_budgetary().items() if not k.startswith("water")}
+    with pytest.raises(ValueError, match=r"no words naming .*water"):
+        augment_entity_permutations(DictTextSource("budgetary", texts, "train"), seed=0)
+
+
+def test_pretrain_with_entity_permutations_fits_more_texts():
+    texts = toy_budgetary()
+    texts["lava0"].append("lava burns, touch it 0 times")  # its two images are new texts of grass0 and water0
+    source = DictTextSource("budgetary", texts, "train")
+    common = dict(kind="budgetary", trajectories=20, rollout_length=10, epochs=1, threads=1, val_fraction=0.0)
+    _, plain = pretrain(PretrainSettings(**common), source=source, progress=False, log=lambda *_: None)
+    _, permuted = pretrain(PretrainSettings(**common, entity_permutations=True), source=source, progress=False,
+                           log=lambda *_: None)
+    assert (plain["n_fit_texts"], permuted["n_fit_texts"]) == (30, 32)
