@@ -13,15 +13,23 @@ import sys
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError)
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def int_at_least(minimum: int, expected: str):
+    """An argparse type: an integer >= ``minimum``; a bad value is reported as ``"<expected>, got <value>"``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{expected}, got {value}")
+        return value
+
+    return parse
+
+
+#: argparse type: an integer >= 1
+positive_int = int_at_least(1, "expected a positive integer")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,6 +10,8 @@ import functools
 import json
 import sys
 
+from sb3_polco.command_line import positive_int
+
 KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
 
 
@@ -148,10 +150,10 @@ def register(subparsers) -> None:
     )
     p.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
     p.add_argument("--out", required=True, help="model file to write (.pt)")
-    p.add_argument("--trajectories", type=int, default=5000, help="random trajectories, 10%% used for validation")
-    p.add_argument("--rollout-length", type=int, default=200)
-    p.add_argument("--epochs", type=int, default=None, help="passes over the data (default: per kind)")
-    p.add_argument("--batch-trajectories", type=int, default=32)
+    p.add_argument("--trajectories", type=positive_int, default=5000, help="random trajectories, 10%% used for validation")
+    p.add_argument("--rollout-length", type=positive_int, default=200)
+    p.add_argument("--epochs", type=positive_int, default=None, help="passes over the data (default: per kind)")
+    p.add_argument("--batch-trajectories", type=positive_int, default=32)
     p.add_argument("--lr", type=float, default=None,
                    help="learning rate of the mask module (default: per kind, 1e-2; sequential 3e-3)")
     p.add_argument(
@@ -175,7 +177,7 @@ def register(subparsers) -> None:
         help="K > 1: a deep ensemble of K interpreters trained with seeds SEED..SEED+K-1 (not sequential)",
     )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: min(4, cores))")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (default: min(4, cores))")
     p.add_argument("--json", action="store_true", help="print the training report as JSON")
     p.set_defaults(func=cmd_pretrain)
 
@@ -194,10 +196,10 @@ def register(subparsers) -> None:
     e.add_argument("--constraints", required=True, help="JSON file in the dataset's format (key -> texts)")
     e.add_argument("--kind", required=True, choices=KIND_CHOICES)
     e.add_argument("--data-dir", default=None, help="for --model rule: folder with the train split")
-    e.add_argument("--maps", type=int, default=5000, help="constraint-map pairs (paper: 5,000)")
-    e.add_argument("--rollout-length", type=int, default=200)
+    e.add_argument("--maps", type=positive_int, default=5000, help="constraint-map pairs (paper: 5,000)")
+    e.add_argument("--rollout-length", type=positive_int, default=200)
     e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--threads", type=int, default=None)
+    e.add_argument("--threads", type=positive_int, default=None)
     e.add_argument("--per-key", action="store_true", help="also report each constraint key")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_interpreter_eval)

@@ -7,19 +7,11 @@ import argparse
 import sys
 import textwrap
 
-from sb3_polco.command_line import positive_int, run
+from sb3_polco.command_line import int_at_least, positive_int, run
 from sb3_polco.reproduce.tables import TABLES
 
-
-def seed(text: str) -> int:
-    """argparse type of a seed: a non-negative integer."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seeds must be non-negative integers (e.g. --seeds 0 1 2), got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seeds must be non-negative integers (e.g. --seeds 0 1 2), got {value}")
-    return value
+#: argparse type of a seed: a non-negative integer
+seed = int_at_least(0, "seeds must be non-negative integers (e.g. --seeds 0 1 2)")
 
 
 def _catalogue() -> str:
