@@ -81,10 +81,15 @@ def test_augmented_source_relabels_and_skips_texts_it_cannot_read():
     assert {k: again.texts(k) for k in again.keys} == {k: augmented.texts(k) for k in augmented.keys}
 
 
-def test_augmentation_needs_words_for_every_hazard():
-    texts = {k: v for k, v in toy_budgetary().items() if not k.startswith("water")}
-    with pytest.raises(ValueError, match=r"no words naming .*water"):
-        augment_entity_permutations(DictTextSource("budgetary", texts, "train"), seed=0)
+def test_only_hazards_with_known_words_are_permuted():
+    texts = {k: v[:1] if k.startswith("water") else v for k, v in toy_budgetary().items()}  # "water": 3 texts
+    texts["lava0"].append("lava burns, touch it 0 times")
+    augmented = augment_entity_permutations(DictTextSource("budgetary", texts, "train"), seed=0)
+    assert augmented.texts("water0") == ["do not touch water more than 0 times"]
+    assert "grass burns, touch it 0 times" in augmented.texts("grass0")  # lava and grass swap
+    lava_only = {k: v for k, v in toy_budgetary().items() if k.startswith("lava")}
+    unchanged = augment_entity_permutations(DictTextSource("budgetary", lava_only, "train"), seed=0)
+    assert {k: unchanged.texts(k) for k in unchanged.keys} == lava_only
 
 
 def test_pretrain_with_entity_permutations_fits_more_texts():

@@ -116,8 +116,9 @@ def permute_text(text: str, mapping: Mapping[str, str], lexicon: Mapping[str, Co
 def augment_entity_permutations(source: TextSource, seed: int) -> DictTextSource:
     """``source``'s texts plus, for each text, its images under every non-identity hazard permutation.
 
-    Texts whose entity words do not name exactly their key's hazards are kept but not permuted. An
-    augmented text identical to an existing text of its new key is dropped. Deterministic for ``seed``.
+    Texts whose entity words do not name exactly their key's hazards are kept but not permuted. Only the
+    hazards some word was found for are permuted (none when fewer than two). An augmented text identical to
+    an existing text of its new key is dropped. Deterministic for ``seed``.
 
     :param source: the fitting texts
     :param seed: seed of the synonym draws
@@ -126,15 +127,14 @@ def augment_entity_permutations(source: TextSource, seed: int) -> DictTextSource
     kind = source.kind
     texts = {key: source.texts(key) for key in source.keys}
     lexicon = entity_lexicon(texts, kind)
-    if any(not words for words in lexicon.values()):
-        missing = [e for e, words in lexicon.items() if not words]
-        raise ValueError(f"entity-permutation augmentation found no words naming {', '.join(missing)} in the "
-                         f"{kind} texts; it needs texts about every hazard")
+    # Hazards no word was found for (too few texts) stay where they are.
+    named = [e for e in ENTITIES if lexicon[e]]
     word_entity = {w: e for e, words in lexicon.items() for w in words}
     rng = np.random.default_rng([seed, 11])
     known = set(all_keys(kind))
     out: dict[str, list[str]] = {key: list(values) for key, values in texts.items()}
-    permutations = [dict(zip(ENTITIES, p, strict=True)) for p in itertools.permutations(ENTITIES)][1:]
+    permutations = [{**{e: e for e in ENTITIES}, **dict(zip(named, p, strict=True))}
+                    for p in itertools.permutations(named)][1:]
     for key, values in texts.items():
         for text in values:
             if _named_entities(text, word_entity) != key_entities(kind, key):

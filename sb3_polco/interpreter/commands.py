@@ -169,8 +169,9 @@ def register(subparsers) -> None:
         help="sequential: weight of the auxiliary loss on the memory's 'constraint active' read-out (0: off)",
     )
     p.add_argument(
-        "--entity-permutations", action="store_true",
-        help="also fit on each train text with its hazards permuted and its key relabelled (docs/INTERPRETER.md)",
+        "--entity-permutations", action=argparse.BooleanOptionalAction, default=None,
+        help="also fit on each train text with its hazards permuted and its key relabelled "
+             "(default: on for sequential only; docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--members", type=int, default=1,

@@ -38,6 +38,9 @@ from sb3_polco.text import TextSource, Vocabulary, make_text_source
 DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 12, "sequential": 8}
 #: default mask learning rate per kind: the sequential latch memory collapsed to "all allowed" at 1e-2
 DEFAULT_LR = {"budgetary": 1e-2, "lavawall": 1e-2, "relational": 1e-2, "sequential": 3e-3}
+#: default of ``PretrainSettings.entity_permutations`` per kind: on where it won on the validation part
+#: (sequential: cell accuracy 0.972 -> 0.985 on held-out train texts; docs/INTERPRETER.md)
+DEFAULT_ENTITY_PERMUTATIONS = {"budgetary": False, "lavawall": False, "relational": False, "sequential": True}
 
 
 @dataclass
@@ -69,7 +72,8 @@ class PretrainSettings:
         (P(active)) with the env's per-step "constraint active" flag (0: off; used only by the experimental
         ``memory_inputs="latch"`` memory)
     :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
-        relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are)
+        relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are;
+        ``None``: :data:`DEFAULT_ENTITY_PERMUTATIONS` of the kind)
     :param shuffle_labels: sanity check only: pair each trajectory's views with another trajectory's
         masks and budget, which destroys what there is to learn
     """
@@ -91,7 +95,7 @@ class PretrainSettings:
     threads: int | None = None
     config: InterpreterConfig | None = None
     active_weight: float = 1.0
-    entity_permutations: bool = False
+    entity_permutations: bool | None = None
     shuffle_labels: bool = False
     extra: dict = field(default_factory=dict)
 
@@ -242,6 +246,8 @@ def pretrain(
     kind = check_kind(settings.kind)
     s = settings if settings.epochs is not None else dataclasses.replace(settings, epochs=DEFAULT_EPOCHS[kind])
     s = s if s.lr is not None else dataclasses.replace(s, lr=DEFAULT_LR[kind])
+    if s.entity_permutations is None:
+        s = dataclasses.replace(s, entity_permutations=DEFAULT_ENTITY_PERMUTATIONS[kind])
     if s.trajectories < 2 or s.epochs < 1 or s.rollout_length < 1:
         raise ValueError("pretrain: need trajectories >= 2, epochs >= 1 and rollout_length >= 1")
     log = log or (lambda *_: None)
