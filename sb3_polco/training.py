@@ -196,6 +196,7 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
 
 
 def _new_model(settings: TrainSettings, env, out: Path, progress: bool, log, timings: dict):
+    """A fresh model of ``settings`` (pre-training its interpreter first when PolcoPolicy has none)."""
     policy_kwargs = dict(settings.policy_kwargs)
     if settings.policy == "PolcoPolicy":
         if settings.ground_truth:
