@@ -171,7 +171,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--entity-permutations", action=argparse.BooleanOptionalAction, default=None,
         help="also fit on each train text with its hazards permuted and its key relabelled "
-             "(default: on for sequential only; docs/INTERPRETER.md)",
+             "(default: on for relational and sequential; docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--members", type=int, default=1,
