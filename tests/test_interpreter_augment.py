@@ -101,3 +101,14 @@ def test_pretrain_with_entity_permutations_fits_more_texts():
     _, permuted = pretrain(PretrainSettings(**common, entity_permutations=True), source=source, progress=False,
                            log=lambda *_: None)
     assert (plain["n_fit_texts"], permuted["n_fit_texts"]) == (30, 32)
+
+
+@pytest.mark.parametrize("kind, expected", [("budgetary", False), ("relational", True), ("sequential", True)])
+def test_entity_permutations_default_per_kind(kind, expected):
+    settings = PretrainSettings(kind=kind, trajectories=4, rollout_length=5, epochs=1, threads=1, val_fraction=0.0)
+    _, report = pretrain(settings, text_source="synthetic", progress=False, log=None)
+    assert report["settings"]["entity_permutations"] is expected
+    plain = PretrainSettings(kind=kind, trajectories=4, rollout_length=5, epochs=1, threads=1, val_fraction=0.0,
+                             entity_permutations=False)
+    _, plain_report = pretrain(plain, text_source="synthetic", progress=False, log=None)
+    assert (report["n_fit_texts"] > plain_report["n_fit_texts"]) is expected
