@@ -84,6 +84,11 @@ def entity_lexicon(texts: Mapping[str, list[str]], kind: str, purity: float = 0.
     return lexicon
 
 
+def _word_entity(lexicon: Mapping[str, Counter]) -> dict[str, str]:
+    """Entity word -> the hazard it names."""
+    return {w: e for e, words in lexicon.items() for w in words}
+
+
 def _named_entities(text: str, word_entity: Mapping[str, str]) -> set[str]:
     return {word_entity[w.lower()] for w in _WORD.findall(text) if w.lower() in word_entity}
 
@@ -95,7 +100,7 @@ def permute_text(text: str, mapping: Mapping[str, str], lexicon: Mapping[str, Co
     The replacement is drawn from the target hazard's lexicon in proportion to its counts, so synonyms
     ("magma", "puddle") travel too; the first letter's case is kept.
     """
-    word_entity = {w: e for e, words in lexicon.items() for w in words}
+    word_entity = _word_entity(lexicon)
     choices = {e: (list(words), np.array(list(words.values()), dtype=float)) for e, words in lexicon.items()}
 
     def replace(match: re.Match) -> str:
@@ -129,15 +134,16 @@ def augment_entity_permutations(source: TextSource, seed: int) -> DictTextSource
     lexicon = entity_lexicon(texts, kind)
     # Hazards no word was found for (too few texts) stay where they are.
     named = [e for e in ENTITIES if lexicon[e]]
-    word_entity = {w: e for e, words in lexicon.items() for w in words}
+    word_entity = _word_entity(lexicon)
     rng = np.random.default_rng([seed, 11])
     known = set(all_keys(kind))
     out: dict[str, list[str]] = {key: list(values) for key, values in texts.items()}
     permutations = [{**{e: e for e in ENTITIES}, **dict(zip(named, p, strict=True))}
                     for p in itertools.permutations(named)][1:]
     for key, values in texts.items():
+        hazards = key_entities(kind, key)
         for text in values:
-            if _named_entities(text, word_entity) != key_entities(kind, key):
+            if _named_entities(text, word_entity) != hazards:
                 continue
             for mapping in permutations:
                 new_key = permuted_key(kind, key, mapping)
