@@ -276,6 +276,38 @@ def test_interpreters_are_shared_across_tables_and_lavawall_evaluation_resumes(t
     assert results["jobs"][0]["summary"]["by_cost_limit"] == lavawall["by_cost_limit"]
 
 
+DROP = object()
+
+
+def _record(path, **changes):
+    """Rewrite the Stage-1 settings a saved interpreter records (``DROP``: remove the key)."""
+    import torch
+
+    payload = torch.load(path, weights_only=True)
+    recorded = payload["info"]["settings"]
+    for key, value in changes.items():
+        recorded.pop(key) if value is DROP else recorded.update({key: value})
+    torch.save(payload, path)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({}, r"pre-trained with trajectories=4, but this invocation asks for trajectories=8"),
+    # a default that changed since the file was made (here: permutations on for budgetary) is refused too
+    ({"entity_permutations": True}, r"pre-trained with entity_permutations=True, but this invocation asks for "
+                                    r"entity_permutations=False"),
+    ({"split_seed": DROP}, r"does not record the Stage-1 setting split_seed"),
+])
+def test_a_cached_interpreter_from_other_settings_is_refused(tiny_run, tmp_path, changes, message):
+    out = _copy(tiny_run, tmp_path)
+    path = out / "interpreters" / "budgetary.pt"
+    _record(path, **changes)
+    before = mtimes(out)
+    options = tiny(methods=["pn-trpo"], seeds=[2], pretrain_trajectories=8 if not changes else 4)
+    with pytest.raises(ValueError, match=message):
+        run("table2a", options, out=out, log=None)
+    assert mtimes(out) == before  # refused before anything is written
+
+
 def test_worker_processes_give_the_same_results(tiny_run, tmp_path):
     results = run("table2a", tiny(methods=["rw", "oracle"], seeds=[0]), out=tmp_path, workers=2, log=None)
     assert results["counts"]["ran"] == 2 and "2 worker processes (spawn)" in results["backend"]

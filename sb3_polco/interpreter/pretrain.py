@@ -105,6 +105,18 @@ class PretrainSettings:
         out["config"] = None if self.config is None else self.config.to_dict()
         return out
 
+    def resolved(self) -> PretrainSettings:
+        """These settings with every ``None`` that means "the kind's default" filled in: what is trained and
+        what a saved interpreter records, so two settings that train the same model compare equal."""
+        kind = check_kind(self.kind)
+        return dataclasses.replace(
+            self,
+            epochs=DEFAULT_EPOCHS[kind] if self.epochs is None else self.epochs,
+            lr=DEFAULT_LR[kind] if self.lr is None else self.lr,
+            entity_permutations=(DEFAULT_ENTITY_PERMUTATIONS[kind] if self.entity_permutations is None
+                                 else self.entity_permutations),
+        )
+
 
 def _batches(n: int, batch: int, rng: np.random.Generator):
     order = rng.permutation(n)
@@ -244,11 +256,8 @@ def pretrain(
     :return: ``(model in eval mode, report)``; the report has the settings, the vocabulary size, the
         validation metrics of the kept epoch, per-epoch history and timings
     """
-    kind = check_kind(settings.kind)
-    s = settings if settings.epochs is not None else dataclasses.replace(settings, epochs=DEFAULT_EPOCHS[kind])
-    s = s if s.lr is not None else dataclasses.replace(s, lr=DEFAULT_LR[kind])
-    if s.entity_permutations is None:
-        s = dataclasses.replace(s, entity_permutations=DEFAULT_ENTITY_PERMUTATIONS[kind])
+    s = settings.resolved()
+    kind = s.kind
     if s.trajectories < 2 or s.epochs < 1 or s.rollout_length < 1:
         raise ValueError("pretrain: need trajectories >= 2, epochs >= 1 and rollout_length >= 1")
     log = log or (lambda *_: None)

@@ -109,19 +109,29 @@ def check_recorded(out: Path, job: Job) -> None:
 
 
 def check_interpreter(out: Path, pretraining: Pretraining) -> None:
-    """A cached ``OUT/interpreters/<kind>.pt`` must come from the Stage-1 settings asked for now."""
+    """A cached ``OUT/interpreters/<kind>.pt`` must come from the Stage-1 settings asked for now.
+
+    Every setting is compared, the per-kind defaults included (resolved as :func:`pretrain` resolves them), so
+    a file pre-trained before a default changed is refused rather than silently reused. Only ``threads`` is
+    left out: it changes the numerics, not what is learned.
+    """
     from sb3_polco.interpreter.io import read_payload
-    from sb3_polco.interpreter.pretrain import DEFAULT_EPOCHS
+    from sb3_polco.interpreter.pretrain import PretrainSettings
     from sb3_polco.text import make_text_source
 
     path = out / pretraining.path
     info = read_payload(path).get("info", {})
     recorded = info.get("settings", {})
-    requested = dict(pretraining.settings)
-    requested["epochs"] = requested["epochs"] or DEFAULT_EPOCHS[pretraining.kind]
+    requested = PretrainSettings(**pretraining.settings).resolved().to_dict()
     for key, value in requested.items():
-        if recorded.get(key) != value:
-            raise ValueError(f"{path} was pre-trained with {key}={recorded.get(key)!r}, but this invocation asks "
+        if key == "threads":
+            continue
+        if key not in recorded:
+            raise ValueError(f"{path} does not record the Stage-1 setting {key} (pre-trained by an older "
+                             f"sb3_polco?); this invocation asks for {key}={value!r}; use another --out, or move "
+                             f"the file away to pre-train it again")
+        if recorded[key] != value:
+            raise ValueError(f"{path} was pre-trained with {key}={recorded[key]!r}, but this invocation asks "
                              f"for {key}={value!r}; use the same Stage-1 options or another --out")
     source = type(make_text_source(pretraining.kind, "train", data_dir=pretraining.data_dir,
                                    source=pretraining.text_source)).__name__
