@@ -58,7 +58,7 @@ def test_shapes_and_step_api(kind):
     assert mask.shape == (3, 7, 7) and isinstance(h, float)
 
 
-@pytest.mark.parametrize("memory_inputs", ["cells", "latch"])
+@pytest.mark.parametrize("memory_inputs", ["cells", "latch", "visited"])
 def test_step_api_matches_sequence_forward(memory_inputs):
     """Stepping env by env (with memory) gives the masks of one pass over the whole sequence."""
     torch.manual_seed(0)
@@ -78,6 +78,57 @@ def test_step_api_matches_sequence_forward(memory_inputs):
     np.testing.assert_allclose(state.cost_limit.numpy(), cost_pred, atol=1e-6)
 
 
+def _hand_set_latch(memory_inputs, trigger_probability):
+    """A sequential mask module whose trigger probabilities per own-cell type are ``trigger_probability`` (others
+    ~0), whatever the text, with the mode fixed to "after"."""
+    config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
+    module = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).mask_module.eval()
+    linear = torch.nn.Linear(module.trigger[0].in_features, 1)
+    with torch.no_grad():
+        linear.weight.zero_()
+        linear.bias.zero_()
+        n_types = module.trigger[0].in_features - module.memory_text.out_features
+        linear.weight[0, :n_types] = -20.0
+        for cell, p in trigger_probability.items():
+            linear.weight[0, cell] = float(np.log(p / (1 - p)))
+        module.mode_head.weight.zero_()
+        module.mode_head.bias.fill_(20.0)
+    module.trigger = linear
+    return module
+
+
+@pytest.mark.parametrize("memory_inputs", ["latch", "visited"])
+def test_latched_memories_on_a_hand_built_trajectory(memory_inputs):
+    """The agent stands on water for 6 steps (P(water triggers) = 0.1), then on grass (the trigger), then a new
+    episode starts. "visited" judges water once: P(active) stays 0.1 however long it stays; "latch" judges
+    every step, so P(active) grows to 1 - 0.9^6. Both switch on at the trigger and reset with the episode."""
+    module = _hand_set_latch(memory_inputs, {WATER: 0.1, GRASS: 1 - 1e-6})
+    own = [EMPTY] + [WATER] * 6 + [GRASS, EMPTY, EMPTY, WATER]
+    types = torch.full((len(own), 1, 7, 7), EMPTY, dtype=torch.long)
+    types[:, 0, 3, 6] = torch.tensor(own)
+    starts = torch.zeros(len(own), 1, dtype=torch.bool)
+    starts[9] = True
+    text = torch.zeros(1, module.text_size)
+    with torch.no_grad():
+        _, _, active = module(types, text, episode_starts=starts, return_active=True)
+    p_active = torch.sigmoid(active[:, 0]).numpy()
+    on_water = np.array([1 - 0.9 ** k for k in range(1, 7)]) if memory_inputs == "latch" else np.full(6, 0.1)
+    np.testing.assert_allclose(p_active[1:7], on_water, rtol=1e-4)
+    assert p_active[0] < 1e-5 and p_active[7] > 0.999 and p_active[8] > 0.999  # the latch holds after the trigger
+    assert p_active[9] < 1e-5 and p_active[10] == pytest.approx(0.1, rel=1e-4)  # reset by the episode start
+    # Stepping with the returned memory continues the sequence exactly.
+    with torch.no_grad():
+        _, _, first = module(types[:4], text, return_active=True)
+        _, _, rest = module(types[4:9], text, hidden=module(types[:4], text)[1], return_active=True)
+    np.testing.assert_allclose(torch.cat([first, rest])[:, 0].numpy(), active[:9, 0].numpy(), atol=1e-5)
+
+
+def test_visited_memory_needs_a_bit_per_type():
+    config = dataclasses.replace(default_config("sequential"), memory_inputs="visited", memory_dim=8)
+    with pytest.raises(ValueError, match="memory_dim must be >= 13, got 8"):
+        ConstraintInterpreter(config, Vocabulary.build(TEXTS))
+
+
 def test_save_load_round_trip(tmp_path):
     model = _model("relational", texts=[*TEXTS, "keep 3 cells from grass"])
     path = save_interpreter(model, tmp_path / "sub" / "m.pt", info={"note": "x"})
@@ -93,7 +144,7 @@ def test_save_load_round_trip(tmp_path):
     assert loaded.info == {"note": "x"}
 
 
-@pytest.mark.parametrize("memory_inputs", ["latch", "cells"])
+@pytest.mark.parametrize("memory_inputs", ["latch", "visited", "cells"])
 def test_sequential_memory_variants_round_trip(tmp_path, memory_inputs):
     """Both memory architectures save and load; a file saved before ``memory_inputs`` existed (no such config
     field) loads as the older "cells" memory, and the step API matches the sequence forward for both."""
@@ -107,7 +158,7 @@ def test_sequential_memory_variants_round_trip(tmp_path, memory_inputs):
         torch.save(payload, path)
     loaded = load_interpreter(path, kind="sequential")
     assert loaded.config.memory_inputs == memory_inputs
-    assert hasattr(loaded.mask_module, "trigger") == (memory_inputs == "latch")
+    assert hasattr(loaded.mask_module, "trigger") == (memory_inputs != "cells")
     obs = _obs(6, np.random.default_rng(2))
     a, b = model.step(None, obs), loaded.step(None, obs)
     assert torch.equal(a.mask, b.mask) and a.text.shape == (6, model.mask_module.text_size)

@@ -159,8 +159,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--sequential-memory",
         default=None,
-        choices=("cells", "latch"),
-        help="sequential: memory of the mask module (default latch; cells: the LSTM memory, see docs/INTERPRETER.md)",
+        choices=("cells", "latch", "visited"),
+        help="sequential: memory of the mask module (default latch; visited: the latch judged once per object "
+             "type stood on; cells: the LSTM memory; see docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--active-weight",

@@ -144,22 +144,33 @@ class SequentialMaskModule(MaskModule):
       into P(active). Pre-training supervises P(active) with the env's flag (:meth:`forward` with
       ``return_active=True``). At the default budget it beat ``"cells"`` on every validation figure
       (docs/INTERPRETER.md).
+    * ``"visited"``: the latch with the trigger counted once per object *type* instead of once per step. The
+      memory is the set of types the agent has stood on this episode (one bit per type, kept in
+      ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``), and P(not yet triggered) = prod over the visited types e of
+      (1 - P(e triggers | text)), from the same MLP as ``"latch"``. Under ``"latch"`` a small trigger probability
+      of a wrong type compounds with every step spent on it (a random walk that stays on water drifts into
+      "active" for an "after grass" text); here standing on water again changes nothing.
 
     :param memory_dim: LSTM size
     :param summary_dim: size of the per-step LSTM input
-    :param memory_inputs: "cells" or "latch" (see above)
+    :param memory_inputs: "cells", "latch" or "visited" (see above)
     :param kwargs: the :class:`MaskModule` arguments
     """
 
-    MEMORY_INPUTS = ("cells", "latch")
+    MEMORY_INPUTS = ("cells", "latch", "visited")
+    #: memories that multiply an entity mask by a read-out P(active) (trainable against the env's flag)
+    LATCHED = ("latch", "visited")
 
     def __init__(self, memory_dim: int, summary_dim: int, memory_inputs: str = "cells", **kwargs) -> None:
         super().__init__(**kwargs)
         if memory_inputs not in self.MEMORY_INPUTS:
             raise ValueError(f"memory_inputs must be one of {self.MEMORY_INPUTS}, got {memory_inputs!r}")
+        if memory_inputs == "visited" and memory_dim < MAX_OBJECT_ID + 1:
+            raise ValueError(f"memory_inputs='visited' keeps one bit per object type in the memory: memory_dim must "
+                             f"be >= {MAX_OBJECT_ID + 1}, got {memory_dim}")
         self.memory_inputs = memory_inputs
         c = self.cell_channels
-        if memory_inputs == "latch":
+        if memory_inputs in self.LATCHED:
             # The memory's own text vector (trigger entity, "after"/"before"), appended to the tiled one;
             # the memory reads only it and the own cell's type (the switch depends on nothing else).
             self.memory_text = nn.Linear(self.text.output_dim, summary_dim)
@@ -177,20 +188,20 @@ class SequentialMaskModule(MaskModule):
         head_dim = self.head[0].out_channels
         # "latch": M̂_C = P(cell is the avoided entity | cell, text) * P(active | memory); "cells": one
         # head over the cell features and the tiled memory.
-        self.head = self._head(c if memory_inputs == "latch" else c + memory_dim, head_dim)
+        self.head = self._head(c if memory_inputs in self.LATCHED else c + memory_dim, head_dim)
 
     @property
     def text_size(self) -> int:
-        extra = self.memory_text.out_features if self.memory_inputs == "latch" else 0
+        extra = self.memory_text.out_features if self.memory_inputs in self.LATCHED else 0
         return self.text_proj.out_features + extra
 
     def encode_text(self, ids: torch.Tensor) -> torch.Tensor:
         """:param ids: (B, L) dense token ids
-        :return: (B, text_size) text vectors: the tiled part (text_dim), then (``memory_inputs="latch"``)
-            the memory's part
+        :return: (B, text_size) text vectors: the tiled part (text_dim), then (latched memories) the
+            memory's part
         """
         hidden = self.text(ids)
-        if self.memory_inputs != "latch":
+        if self.memory_inputs not in self.LATCHED:
             return self.text_proj(hidden)
         return torch.cat([self.text_proj(hidden), self.memory_text(hidden)], dim=1)
 
@@ -207,8 +218,8 @@ class SequentialMaskModule(MaskModule):
         :param hidden: LSTM state ``(h, c)`` before the first view (``None``: zeros)
         :param episode_starts: (T, B) bool, True where a view starts a new episode (the memory is reset
             before it); ``None`` when no episode starts inside the sequence
-        :param return_active: also return the (T, B) logits of "the constraint is active" (needs
-            ``memory_inputs="latch"``)
+        :param return_active: also return the (T, B) logits of "the constraint is active" (needs a latched
+            memory: ``memory_inputs`` "latch" or "visited")
         :return: ``(logits (T, B, 7, 7), hidden after the last view)``, plus the active logits if asked
         """
         steps, batch = types.shape[:2]
@@ -218,7 +229,7 @@ class SequentialMaskModule(MaskModule):
         n_tiled = self.text_proj.out_features
         flat_text = text.repeat(steps, 1)
         cells = self.cell_features(flat_types, flat_text[:, :n_tiled])
-        if self.memory_inputs == "latch":
+        if self.memory_inputs in self.LATCHED:
             return self._latch_forward(cells, flat_types, text, hidden, episode_starts, return_active, steps, batch)
         else:
             parts = [self.summary(cells.flatten(1)), cells[:, :, OWN_POS[0], OWN_POS[1]]]
@@ -235,31 +246,29 @@ class SequentialMaskModule(MaskModule):
                 outputs.append(out)
             memory, hidden = torch.cat(outputs, dim=0), (h, c)
         if return_active:
-            raise ValueError("return_active needs memory_inputs='latch'")
+            raise ValueError("return_active needs a latched memory (memory_inputs 'latch' or 'visited')")
         tiled = memory.reshape(steps * batch, -1, 1, 1).expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
         logits = self.head(torch.cat([cells, tiled], dim=1)).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
         return logits, hidden
 
 
     def _latch_forward(self, cells, flat_types, text, hidden, episode_starts, return_active, steps, batch):
-        """M̂_C = P(entity) * P(active); P(active) from a latch: the log-probability that the trigger has not
-        been stood on yet, summed over the episode's steps, kept in ``hidden[0][0, :, 0]``."""
+        """M̂_C = P(entity) * P(active); P(active) from the log-probability that the trigger has not been stood
+        on yet (:meth:`_untouched_per_step` or :meth:`_untouched_per_type`)."""
         n_tiled = self.text_proj.out_features
         mem_text = text[:, n_tiled:]
         own = F.one_hot(flat_types[:, OWN_POS[0], OWN_POS[1]].long(), MAX_OBJECT_ID + 1).to(text.dtype)
-        trig = self.trigger(torch.cat([own, mem_text.repeat(steps, 1)], dim=1)).view(steps, batch)
-        log_not = F.logsigmoid(-trig)  # log P(this step's own cell is not the trigger)
-        s = hidden[0][0, :, 0]
-        if episode_starts is None:
-            untouched = s[None] + torch.cumsum(log_not, dim=0)
-        else:
+        keep = None
+        if episode_starts is not None:
             keep = (~torch.as_tensor(episode_starts, device=text.device).bool()).to(text.dtype)
-            outs = []
-            for t in range(steps):
-                s = s * keep[t] + log_not[t]
-                outs.append(s)
-            untouched = torch.stack(outs)
-        untouched = untouched.clamp(max=0.0)
+        h = torch.zeros_like(hidden[0])
+        if self.memory_inputs == "latch":
+            untouched = self._untouched_per_step(own, mem_text, hidden[0][0, :, 0], keep, steps, batch)
+            h[0, :, 0] = untouched[-1]
+        else:
+            untouched, visited = self._untouched_per_type(own.view(steps, batch, -1), mem_text,
+                                                          hidden[0][0, :, : MAX_OBJECT_ID + 1], keep)
+            h[0, :, : MAX_OBJECT_ID + 1] = visited
         p_untouched = torch.exp(untouched)
         p_after = torch.sigmoid(self.mode_head(mem_text)).view(1, batch)
         p_active = (p_after * (1 - p_untouched) + (1 - p_after) * p_untouched).clamp(1e-6, 1 - 1e-6)
@@ -267,10 +276,46 @@ class SequentialMaskModule(MaskModule):
         entity = self.head(cells).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
         log_p = (F.logsigmoid(entity) + torch.log(p_active)[..., None, None]).clamp(max=-1e-7)
         logits = log_p - _log1mexp(log_p)
-        h = torch.zeros_like(hidden[0])
-        h[0, :, 0] = untouched[-1]
         new_hidden = (h, torch.zeros_like(hidden[1]))
         return (logits, new_hidden, active) if return_active else (logits, new_hidden)
+
+    def _untouched_per_step(self, own, mem_text, s, keep, steps, batch):
+        """"latch": log P(not triggered) summed over the steps, each step's own cell judged afresh.
+
+        :return: (T, B) log-probabilities after each step
+        """
+        trig = self.trigger(torch.cat([own, mem_text.repeat(steps, 1)], dim=1)).view(steps, batch)
+        log_not = F.logsigmoid(-trig)  # log P(this step's own cell is not the trigger)
+        if keep is None:
+            untouched = s[None] + torch.cumsum(log_not, dim=0)
+        else:
+            outs = []
+            for t in range(steps):
+                s = s * keep[t] + log_not[t]
+                outs.append(s)
+            untouched = torch.stack(outs)
+        return untouched.clamp(max=0.0)
+
+    def _untouched_per_type(self, own, mem_text, visited, keep):
+        """"visited": log P(not triggered) = sum over the types stood on so far of log(1 - P(type triggers)).
+
+        :param own: (T, B, n_types) one-hot own-cell types
+        :param visited: (B, n_types) types stood on before the first view (0/1)
+        :return: ``(untouched (T, B), visited after the last view (B, n_types))``
+        """
+        n_types, batch = own.shape[2], own.shape[1]
+        every_type = torch.eye(n_types, dtype=own.dtype, device=own.device).expand(batch, n_types, n_types)
+        per_text = mem_text[:, None, :].expand(batch, n_types, mem_text.shape[1])
+        log_not = F.logsigmoid(-self.trigger(torch.cat([every_type, per_text], dim=2)).squeeze(2))  # (B, n_types)
+        if keep is None:
+            seen = torch.maximum(visited[None], torch.cummax(own, dim=0).values)
+        else:
+            outs = []
+            for t in range(own.shape[0]):
+                visited = torch.maximum(visited * keep[t][:, None], own[t])
+                outs.append(visited)
+            seen = torch.stack(outs)
+        return (seen * log_not[None]).sum(dim=2).clamp(max=0.0), seen[-1]
 
 
 def _log1mexp(x: torch.Tensor) -> torch.Tensor:

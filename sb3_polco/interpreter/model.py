@@ -53,7 +53,8 @@ class InterpreterConfig:
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
     :param memory_inputs: sequential only: "latch" (:func:`default_config`'s: entity mask times a latched
-        "constraint active" probability) or "cells" (the LSTM memory of the first measured model), see
+        "constraint active" probability), "visited" (the same, with the trigger judged once per object type
+        stood on) or "cells" (the LSTM memory of the first measured model), see
         :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`; files saved without this field
         load as "cells"
     :param threshold_dim: hidden size of the threshold module's dense layers

@@ -29,6 +29,7 @@ from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.augment import augment_entity_permutations
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
+from sb3_polco.interpreter.mask_module import SequentialMaskModule
 from sb3_polco.interpreter.metrics import interpreter_metrics
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig, default_config
 from sb3_polco.interpreter.text_source import split_texts
@@ -70,8 +71,8 @@ class PretrainSettings:
     :param threads: torch CPU threads (``None``: min(4, cores))
     :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
     :param active_weight: sequential: weight of the auxiliary BCE that supervises the memory's read-out
-        (P(active)) with the env's per-step "constraint active" flag (0: off; used only by the experimental
-        ``memory_inputs="latch"`` memory)
+        (P(active)) with the env's per-step "constraint active" flag (0: off; used only by the latched
+        memories, ``memory_inputs`` "latch" and "visited")
     :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
         relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are;
         ``None``: :data:`DEFAULT_ENTITY_PERMUTATIONS` of the kind)
@@ -171,9 +172,8 @@ def _sequential_step(
     types = torch.from_numpy(data.types[rows]).transpose(0, 1)  # (T, B, 7, 7)
     target = torch.from_numpy(data.masks[rows]).transpose(0, 1).float()
     weight = torch.from_numpy(data.valid[rows]).transpose(0, 1).float()
-    use_active = (
-        active_weight > 0 and data.active is not None and getattr(model.mask_module, "memory_inputs", "") == "latch"
-    )
+    latched = getattr(model.mask_module, "memory_inputs", "") in SequentialMaskModule.LATCHED
+    use_active = active_weight > 0 and data.active is not None and latched
     if use_active:
         active = torch.from_numpy(data.active[rows]).transpose(0, 1).float()
     hidden, bce_sum, mse_sum, n_chunks = None, 0.0, 0.0, 0
