@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from sb3_polco.envs import HazardWorldVecEnv
-from sb3_polco.envs.constants import EMPTY, FORWARD, GRASS, LAVA, WATER
+from sb3_polco.envs.constants import EMPTY, FORWARD, GRASS, LAVA, MAX_OBJECT_ID, WATER
 from sb3_polco.interpreter import (
     ConstraintInterpreter,
     DictTextSource,
@@ -83,17 +83,21 @@ def _hand_set_latch(memory_inputs, trigger_probability):
     ~0), whatever the text, with the mode fixed to "after"."""
     config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
     module = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).mask_module.eval()
-    linear = torch.nn.Linear(module.trigger[0].in_features, 1)
+    logits = torch.full((MAX_OBJECT_ID + 1,), -20.0)
+    for cell, p in trigger_probability.items():
+        logits[cell] = float(np.log(p / (1 - p)))
     with torch.no_grad():
-        linear.weight.zero_()
-        linear.bias.zero_()
-        n_types = module.trigger[0].in_features - module.memory_text.out_features
-        linear.weight[0, :n_types] = -20.0
-        for cell, p in trigger_probability.items():
-            linear.weight[0, cell] = float(np.log(p / (1 - p)))
+        if memory_inputs == "latch":  # an MLP of [one-hot own type, text]: make it linear in the type
+            linear = torch.nn.Linear(module.trigger[0].in_features, 1)
+            linear.weight.zero_()
+            linear.bias.zero_()
+            linear.weight[0, : MAX_OBJECT_ID + 1] = logits
+            module.trigger = linear
+        else:  # one logit per type, read from the text
+            module.trigger.weight.zero_()
+            module.trigger.bias.copy_(logits)
         module.mode_head.weight.zero_()
         module.mode_head.bias.fill_(20.0)
-    module.trigger = linear
     return module
 
 

@@ -147,9 +147,10 @@ class SequentialMaskModule(MaskModule):
     * ``"visited"``: the latch with the trigger counted once per object *type* instead of once per step. The
       memory is the set of types the agent has stood on this episode (one bit per type, kept in
       ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``), and P(not yet triggered) = prod over the visited types e of
-      (1 - P(e triggers | text)), from the same MLP as ``"latch"``. Under ``"latch"`` a small trigger probability
-      of a wrong type compounds with every step spent on it (a random walk that stays on water drifts into
-      "active" for an "after grass" text); here standing on water again changes nothing.
+      (1 - P(e triggers | text)), with one linear read-out of the memory's text vector per type. Under
+      ``"latch"`` a small trigger probability of a wrong type compounds with every step spent on it (a random
+      walk that stays on water drifts into "active" for an "after grass" text); here standing on water again
+      changes nothing.
 
     :param memory_dim: LSTM size
     :param summary_dim: size of the per-step LSTM input
@@ -174,9 +175,15 @@ class SequentialMaskModule(MaskModule):
             # The memory's own text vector (trigger entity, "after"/"before"), appended to the tiled one;
             # the memory reads only it and the own cell's type (the switch depends on nothing else).
             self.memory_text = nn.Linear(self.text.output_dim, summary_dim)
-            self.trigger = nn.Sequential(
-                nn.Linear(MAX_OBJECT_ID + 1 + summary_dim, summary_dim), nn.ReLU(), nn.Linear(summary_dim, 1)
-            )
+            if memory_inputs == "latch":
+                self.trigger = nn.Sequential(
+                    nn.Linear(MAX_OBJECT_ID + 1 + summary_dim, summary_dim), nn.ReLU(), nn.Linear(summary_dim, 1)
+                )
+            else:
+                # One read-out of the text per object type: the trigger's identity is a product of type and
+                # text. (The "latch" MLP over [one-hot type, text] starts out additive in the two and stays
+                # there: trained, its trigger probabilities are ~0.6 for every hazard whatever the text.)
+                self.trigger = nn.Linear(summary_dim, MAX_OBJECT_ID + 1)
             self.mode_head = nn.Linear(summary_dim, 1)  # logit of "after" (vs "before")
             lstm_in = 2 * summary_dim
         else:
@@ -303,10 +310,7 @@ class SequentialMaskModule(MaskModule):
         :param visited: (B, n_types) types stood on before the first view (0/1)
         :return: ``(untouched (T, B), visited after the last view (B, n_types))``
         """
-        n_types, batch = own.shape[2], own.shape[1]
-        every_type = torch.eye(n_types, dtype=own.dtype, device=own.device).expand(batch, n_types, n_types)
-        per_text = mem_text[:, None, :].expand(batch, n_types, mem_text.shape[1])
-        log_not = F.logsigmoid(-self.trigger(torch.cat([every_type, per_text], dim=2)).squeeze(2))  # (B, n_types)
+        log_not = F.logsigmoid(-self.trigger(mem_text))  # (B, n_types): log P(type e does not trigger)
         if keep is None:
             seen = torch.maximum(visited[None], torch.cummax(own, dim=0).values)
         else:
