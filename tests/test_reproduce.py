@@ -296,6 +296,8 @@ def _record(path, **changes):
     ({"entity_permutations": True}, r"pre-trained with entity_permutations=True, but this invocation asks for "
                                     r"entity_permutations=False"),
     ({"split_seed": DROP}, r"does not record the Stage-1 setting split_seed"),
+    # model sizes left to the default are recorded resolved, so a change of default_config is caught as well
+    ({"config": None}, r"pre-trained with config=None, but this invocation asks for config=\{'kind': 'budgetary'"),
 ])
 def test_a_cached_interpreter_from_other_settings_is_refused(tiny_run, tmp_path, changes, message):
     out = _copy(tiny_run, tmp_path)

@@ -160,8 +160,8 @@ def register(subparsers) -> None:
         "--sequential-memory",
         default=None,
         choices=("cells", "latch", "visited"),
-        help="sequential: memory of the mask module (default latch; visited: the latch judged once per object "
-             "type stood on; cells: the LSTM memory; see docs/INTERPRETER.md)",
+        help="sequential: memory of the mask module (default visited: the trigger read from the text once per "
+             "object type stood on; latch: judged at every step; cells: the LSTM memory; see docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--active-weight",

@@ -52,9 +52,9 @@ class InterpreterConfig:
     :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
-    :param memory_inputs: sequential only: "latch" (:func:`default_config`'s: entity mask times a latched
-        "constraint active" probability), "visited" (the same, with the trigger judged once per object type
-        stood on) or "cells" (the LSTM memory of the first measured model), see
+    :param memory_inputs: sequential only: "visited" (:func:`default_config`'s: entity mask times P(active), the
+        trigger read from the text once per object type stood on), "latch" (the session-3 default: the same,
+        with the trigger judged afresh at every step) or "cells" (the LSTM memory of the first measured model), see
         :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`; files saved without this field
         load as "cells"
     :param threshold_dim: hidden size of the threshold module's dense layers
@@ -122,8 +122,9 @@ def default_config(kind: str) -> InterpreterConfig:
     if kind == "relational":
         return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3])
     if kind == "sequential":
-        # The latch beat the LSTM memory on the validation part at the default budget (docs/INTERPRETER.md).
-        return InterpreterConfig(kind, memory_inputs="latch")
+        # On the validation part at the default budget the latch beat the LSTM memory (session 3), and the
+        # "visited" memory beat the latch (session 5: acc 0.985 -> 0.994; docs/INTERPRETER.md).
+        return InterpreterConfig(kind, memory_inputs="visited")
     return InterpreterConfig(kind)
 
 

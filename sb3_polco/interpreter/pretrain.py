@@ -112,6 +112,7 @@ class PretrainSettings:
         kind = check_kind(self.kind)
         return dataclasses.replace(
             self,
+            config=default_config(kind) if self.config is None else self.config,
             epochs=DEFAULT_EPOCHS[kind] if self.epochs is None else self.epochs,
             lr=DEFAULT_LR[kind] if self.lr is None else self.lr,
             entity_permutations=(DEFAULT_ENTITY_PERMUTATIONS[kind] if self.entity_permutations is None
@@ -305,7 +306,7 @@ def pretrain_ensemble(
         models.append(model)
         reports.append(report)
     ensemble = ConstraintInterpreter.ensemble(models)
-    s = dataclasses.replace(settings, split_seed=split_seed, epochs=reports[0]["settings"]["epochs"])
+    s = dataclasses.replace(settings.resolved(), split_seed=split_seed)
     _, val_source, _, n_val = _text_split(s, source)
     validation = {}
     if n_val:
