@@ -1,0 +1,71 @@
+"""Does a sequential interpreter read the trigger entity from the text?
+
+For every train-split text (the fitting part and the held-out validation part of Stage 1, never the test
+split) this prints the memory's probability that standing on lava, grass or water triggers the constraint
+(the release, for "before" keys), and counts how often the most likely hazard is the key's trigger.
+A memory that ignores the text gives the same probabilities for every text and is right about 1/3 of the time.
+
+    python experiments/sequential_trigger_probe.py runs/interp_visited/sequential-visited.pt \
+        --data-dir ../shared/hazardworld [--show 10]
+
+Works for the latched memories: ``memory_inputs="latch"`` (an MLP of the own cell's one-hot type and the text,
+judged at every step) and ``"visited"`` (one logit per type read from the text).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import torch
+
+from sb3_polco.envs.constants import GRASS, LAVA, MAX_OBJECT_ID, WATER
+from sb3_polco.envs.constraint import parse_key
+from sb3_polco.interpreter.io import load_interpreter
+from sb3_polco.interpreter.pretrain import PretrainSettings, _text_split
+from sb3_polco.text import make_text_source
+
+HAZARDS = {"lava": LAVA, "grass": GRASS, "water": WATER}
+
+
+@torch.no_grad()
+def trigger_probabilities(model, text: str) -> dict[str, float]:
+    """P(standing on each hazard triggers | text) of the model's memory."""
+    module = model.mask_module
+    memory_text = model.text_features(model.encode_text(text))[:, module.text_proj.out_features :]
+    if module.memory_inputs == "visited":
+        p = torch.sigmoid(module.trigger(memory_text))[0]
+    elif module.memory_inputs == "latch":
+        n = MAX_OBJECT_ID + 1
+        every_type = torch.cat([torch.eye(n)[None], memory_text[:, None].expand(1, n, memory_text.shape[1])], dim=2)
+        p = torch.sigmoid(module.trigger(every_type).squeeze(2))[0]
+    else:
+        raise SystemExit(f"memory_inputs={module.memory_inputs!r} has no trigger read-out (needs latch or visited)")
+    return {name: p[cell].item() for name, cell in HAZARDS.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("model", help="a sequential interpreter file from polco pretrain")
+    parser.add_argument("--data-dir", required=True, help="folder of the crowd-sourced JSON files")
+    parser.add_argument("--show", type=int, default=0, help="print this many validation texts with their probabilities")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    model = load_interpreter(args.model, kind="sequential")
+    recorded = model.info.get("settings", {}) if isinstance(model.info, dict) else {}
+    # The same fit / validation split as the model's pre-training (seed, fraction, permutations).
+    settings = PretrainSettings("sequential", seed=recorded.get("seed", 0),
+                                val_fraction=recorded.get("val_fraction", 0.1),
+                                split_seed=recorded.get("split_seed"),
+                                entity_permutations=recorded.get("entity_permutations")).resolved()
+    fit, val, _, _ = _text_split(settings, make_text_source("sequential", "train", data_dir=args.data_dir))
+    for name, source in (("fit", fit), ("validation", val)):
+        rows = [(key, text, trigger_probabilities(model, text)) for key in source.keys for text in source.texts(key)]
+        right = sum(max(p, key=p.get) == parse_key("sequential", key).trigger for key, _, p in rows)
+        print(f"{name}: most likely trigger is the key's in {right} of {len(rows)} texts")
+        if name == "validation":
+            for key, text, p in rows[: args.show]:
+                print(f"  {key:12s} {' '.join(f'{h} {v:.2f}' for h, v in p.items())}  {text!r}")
+
+
+if __name__ == "__main__":
+    main()
