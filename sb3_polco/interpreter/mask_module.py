@@ -145,13 +145,12 @@ class SequentialMaskModule(MaskModule):
       ``return_active=True``). At the default budget it beat ``"cells"`` on every validation figure
       (docs/INTERPRETER.md).
     * ``"visited"`` (the default since session 5): the latch with the trigger counted once per object *type*
-      instead of once per step. The
-      memory is the set of types the agent has stood on this episode (one bit per type, kept in
-      ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``), and P(not yet triggered) = prod over the visited types e of
-      (1 - P(e triggers | text)), with one linear read-out of the memory's text vector per type. Under
-      ``"latch"`` a small trigger probability of a wrong type compounds with every step spent on it (a random
-      walk that stays on water drifts into "active" for an "after grass" text); here standing on water again
-      changes nothing.
+      instead of once per step. The memory is the set of types the agent has stood on this episode (one bit
+      per type, kept in ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``), and P(not yet triggered) = prod over the
+      visited types e of (1 - P(e triggers | text)), with one linear read-out of the memory's text vector per
+      type. Under ``"latch"`` a small trigger probability of a wrong type compounds with every step spent on
+      it (a random walk that stays on water drifts into "active" for an "after grass" text); here standing on
+      water again changes nothing.
 
     :param memory_dim: LSTM size
     :param summary_dim: size of the per-step LSTM input
@@ -183,7 +182,8 @@ class SequentialMaskModule(MaskModule):
             else:
                 # One read-out of the text per object type: the trigger's identity is a product of type and
                 # text. (The "latch" MLP over [one-hot type, text] starts out additive in the two and stays
-                # there: trained, its trigger probabilities are ~0.6 for every hazard whatever the text.)
+                # there: trained, it gives every hazard about the same probability whatever the text says;
+                # docs/INTERPRETER.md, "The trigger read-out".)
                 self.trigger = nn.Linear(summary_dim, MAX_OBJECT_ID + 1)
             self.mode_head = nn.Linear(summary_dim, 1)  # logit of "after" (vs "before")
             lstm_in = 2 * summary_dim
