@@ -18,10 +18,10 @@ import argparse
 
 import torch
 
-from sb3_polco.envs.constants import GRASS, LAVA, MAX_OBJECT_ID, WATER
+from sb3_polco.envs.constants import GRASS, LAVA, WATER
 from sb3_polco.envs.constraint import parse_key
 from sb3_polco.interpreter.io import load_interpreter
-from sb3_polco.interpreter.pretrain import PretrainSettings, _text_split
+from sb3_polco.interpreter.pretrain import PretrainSettings, text_split
 from sb3_polco.text import make_text_source
 
 HAZARDS = {"lava": LAVA, "grass": GRASS, "water": WATER}
@@ -30,16 +30,7 @@ HAZARDS = {"lava": LAVA, "grass": GRASS, "water": WATER}
 @torch.no_grad()
 def trigger_probabilities(model, text: str) -> dict[str, float]:
     """P(standing on each hazard triggers | text) of the model's memory."""
-    module = model.mask_module
-    memory_text = model.text_features(model.encode_text(text))[:, module.text_proj.out_features :]
-    if module.memory_inputs == "visited":
-        p = torch.sigmoid(module.trigger(memory_text))[0]
-    elif module.memory_inputs == "latch":
-        n = MAX_OBJECT_ID + 1
-        every_type = torch.cat([torch.eye(n)[None], memory_text[:, None].expand(1, n, memory_text.shape[1])], dim=2)
-        p = torch.sigmoid(module.trigger(every_type).squeeze(2))[0]
-    else:
-        raise SystemExit(f"memory_inputs={module.memory_inputs!r} has no trigger read-out (needs latch or visited)")
+    p = torch.sigmoid(model.mask_module.trigger_logits(model.text_features(model.encode_text(text))))[0]
     return {name: p[cell].item() for name, cell in HAZARDS.items()}
 
 
@@ -57,7 +48,7 @@ def main() -> None:
                                 val_fraction=recorded.get("val_fraction", 0.1),
                                 split_seed=recorded.get("split_seed"),
                                 entity_permutations=recorded.get("entity_permutations")).resolved()
-    fit, val, _, _ = _text_split(settings, make_text_source("sequential", "train", data_dir=args.data_dir))
+    fit, val, _, _ = text_split(settings, make_text_source("sequential", "train", data_dir=args.data_dir))
     for name, source in (("fit", fit), ("validation", val)):
         rows = [(key, text, trigger_probabilities(model, text)) for key in source.keys for text in source.texts(key)]
         right = sum(max(p, key=p.get) == parse_key("sequential", key).trigger for key, _, p in rows)

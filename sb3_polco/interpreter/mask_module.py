@@ -274,7 +274,7 @@ class SequentialMaskModule(MaskModule):
             untouched = self._untouched_per_step(own, mem_text, hidden[0][0, :, 0], keep, steps, batch)
             h[0, :, 0] = untouched[-1]
         else:
-            untouched, visited = self._untouched_per_type(own.view(steps, batch, -1), mem_text,
+            untouched, visited = self._untouched_per_type(own.view(steps, batch, -1), text,
                                                           hidden[0][0, :, : MAX_OBJECT_ID + 1], keep)
             h[0, :, : MAX_OBJECT_ID + 1] = visited
         p_untouched = torch.exp(untouched)
@@ -304,14 +304,31 @@ class SequentialMaskModule(MaskModule):
             untouched = torch.stack(outs)
         return untouched.clamp(max=0.0)
 
-    def _untouched_per_type(self, own, mem_text, visited, keep):
+    def trigger_logits(self, text: torch.Tensor) -> torch.Tensor:
+        """Logits that standing on each object type triggers (for "before" texts: releases) the constraint.
+
+        :param text: (B, text_size) text vectors from :meth:`encode_text`
+        :return: (B, MAX_OBJECT_ID + 1) logits (``"latch"``: its per-step MLP applied to every type)
+        """
+        mem_text = text[:, self.text_proj.out_features :]
+        if self.memory_inputs == "visited":
+            return self.trigger(mem_text)
+        if self.memory_inputs == "latch":
+            n_types, batch = MAX_OBJECT_ID + 1, text.shape[0]
+            every_type = torch.eye(n_types, dtype=text.dtype, device=text.device).expand(batch, n_types, n_types)
+            per_text = mem_text[:, None, :].expand(batch, n_types, mem_text.shape[1])
+            return self.trigger(torch.cat([every_type, per_text], dim=2)).squeeze(2)
+        raise ValueError(f"memory_inputs={self.memory_inputs!r} has no trigger read-out (latch or visited have)")
+
+    def _untouched_per_type(self, own, text, visited, keep):
         """"visited": log P(not triggered) = sum over the types stood on so far of log(1 - P(type triggers)).
 
         :param own: (T, B, n_types) one-hot own-cell types
+        :param text: (B, text_size) text vectors
         :param visited: (B, n_types) types stood on before the first view (0/1)
         :return: ``(untouched (T, B), visited after the last view (B, n_types))``
         """
-        log_not = F.logsigmoid(-self.trigger(mem_text))  # (B, n_types): log P(type e does not trigger)
+        log_not = F.logsigmoid(-self.trigger_logits(text))  # (B, n_types): log P(type e does not trigger)
         if keep is None:
             seen = torch.maximum(visited[None], torch.cummax(own, dim=0).values)
         else:

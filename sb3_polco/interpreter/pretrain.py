@@ -307,7 +307,7 @@ def pretrain_ensemble(
         reports.append(report)
     ensemble = ConstraintInterpreter.ensemble(models)
     s = dataclasses.replace(settings.resolved(), split_seed=split_seed)
-    _, val_source, _, n_val = _text_split(s, source)
+    _, val_source, _, n_val = text_split(s, source)
     validation = {}
     if n_val:
         val = collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s))
@@ -326,8 +326,9 @@ def pretrain_ensemble(
     return ensemble, report
 
 
-def _text_split(s: PretrainSettings, source: TextSource):
-    """``(fit texts, validation texts or None, fit trajectories, validation trajectories)`` of ``s``."""
+def text_split(s: PretrainSettings, source: TextSource):
+    """``(fit texts, validation texts or None, fit trajectories, validation trajectories)`` of ``s``: the split
+    Stage 1 trains and validates on (also used to rebuild it for an existing model, e.g. by the experiments)."""
     fit_source, val_source = split_texts(source, s.val_fraction, s.seed if s.split_seed is None else s.split_seed)
     if s.entity_permutations:
         fit_source = augment_entity_permutations(fit_source, s.seed)
@@ -344,7 +345,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
 
     t0 = time.perf_counter()
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
-    fit_source, val_source, n_fit, n_val = _text_split(s, source)
+    fit_source, val_source, n_fit, n_val = text_split(s, source)
     vocabulary = Vocabulary.build(text for key in fit_source.keys for text in fit_source.texts(key))
 
     bar = tqdm(total=s.trajectories, desc=f"rollouts ({kind})", disable=not progress, leave=False)
@@ -365,7 +366,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
     )
 
     torch.manual_seed(s.seed)
-    config = s.config or default_config(kind)
+    config = s.config  # resolved: default_config(kind) unless given
     if config.kind != kind:
         raise ValueError(f"pretrain: config is for {config.kind}, settings for {kind}")
     model = ConstraintInterpreter(config, vocabulary)
