@@ -3,6 +3,7 @@
 import json
 
 import pytest
+import torch
 
 from sb3_polco.envs.constraint import all_keys
 from sb3_polco.interpreter.commands import main
@@ -144,3 +145,52 @@ def test_pretrain_members_writes_an_ensemble(tmp_path, capsys):
     zero = [str(tmp_path / "zero.pt") if arg == str(out) else arg for arg in argv[:-3]] + ["--members", "0"]
     assert main(zero) == 2 and not (tmp_path / "zero.pt").exists()
     assert "--members must be >= 1" in capsys.readouterr().err
+
+    # interpreter-eval --member K scores one member alone, as the library's member(K) does.
+    from sb3_polco.interpreter.evaluation import evaluate_interpreter
+    from sb3_polco.interpreter.text_source import DictTextSource
+
+    constraints = tmp_path / "texts.json"
+    source = SyntheticTextSource("budgetary")
+    constraints.write_text(json.dumps({key: source.texts(key)[:2] for key in source.keys}))
+    evaluate = ["interpreter-eval", "--model", str(out), "--constraints", str(constraints), "--kind", "budgetary",
+                "--maps", "20", "--rollout-length", "10", "--threads", "1", "--json"]
+    scores = []
+    for member in ([], ["--member", "0"], ["--member", "1"]):
+        assert main(evaluate + member) == 0
+        scores.append(json.loads(capsys.readouterr().out))
+    alone = evaluate_interpreter(load_interpreter(out, kind="budgetary").member(1), "budgetary",
+                                 DictTextSource.from_file(constraints, "budgetary"), n_maps=20, rollout_length=10)
+    assert scores[2]["auc"] == alone["auc"] and scores[2]["member"] == 1
+    assert len({round(score["mse"], 9) for score in scores}) == 3  # three different models
+    assert main([*evaluate, "--member", "2"]) == 2
+    assert "out of range for 2 members" in capsys.readouterr().err
+
+
+def test_interpreter_join_equals_pretraining_the_ensemble(tmp_path, capsys):
+    """Members pre-trained apart on one split and joined give `pretrain --members K` again; other splits are
+    refused before anything is written."""
+    from sb3_polco.interpreter import load_interpreter
+
+    tiny = ["--kind", "budgetary", "--text-source", "synthetic", "--trajectories", "30", "--rollout-length", "10",
+            "--epochs", "1", "--batch-trajectories", "8", "--threads", "1", "--json"]
+    paths = {name: str(tmp_path / f"{name}.pt") for name in ("s0", "s1", "s2", "ens", "joined", "three", "bad")}
+    for name, extra in (("s0", ["--seed", "0"]), ("s1", ["--seed", "1", "--split-seed", "0"]),
+                        ("s2", ["--seed", "2"]), ("ens", ["--seed", "0", "--members", "2"])):
+        assert main(["pretrain", *tiny, "--out", paths[name], *extra]) == 0
+        pretrained = json.loads(capsys.readouterr().out)  # the last: the --members 2 report
+    join = ["interpreter-join", "--kind", "budgetary", "--text-source", "synthetic", "--threads", "1", "--json"]
+    assert main([*join, "--out", paths["joined"], paths["s0"], paths["s1"]]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["validation"] == pretrained["validation"]
+    joined, ensemble = load_interpreter(paths["joined"]), load_interpreter(paths["ens"])
+    for (name, x), (_, y) in zip(joined.state_dict().items(), ensemble.state_dict().items(), strict=True):
+        assert torch.equal(x, y), name
+    # An ensemble file is split into its members.
+    assert main([*join, "--out", paths["three"], paths["ens"], paths["s1"]]) == 0
+    assert load_interpreter(paths["three"]).config.members == 3
+    capsys.readouterr()
+    # Seed 2 held out other texts (its own split seed): refused, nothing written.
+    assert main([*join, "--out", paths["bad"], paths["s0"], paths["s2"]]) == 2
+    assert "member 1 was pre-trained with split_seed=2" in capsys.readouterr().err
+    assert not (tmp_path / "bad.pt").exists()

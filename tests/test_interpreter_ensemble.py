@@ -15,8 +15,9 @@ from sb3_polco.interpreter import (
     pretrain,
     save_interpreter,
 )
+from sb3_polco.interpreter.ensemble import SequentialMaskEnsemble
 from sb3_polco.interpreter.pretrain import pretrain_ensemble
-from sb3_polco.text import SyntheticTextSource, Vocabulary
+from sb3_polco.text import HashingTokenizer, SyntheticTextSource, Vocabulary
 
 TEXTS = ["Do not touch the lava more than 3 times.", "Stay off the water.", "Walk on grass at most twice."]
 
@@ -57,8 +58,6 @@ def test_ensemble_step_api_and_save_load(tmp_path):
     assert loaded.config.members == 3
     obs = {"image": np.zeros((2, 7, 7, 3), dtype=np.uint8), "mission": np.zeros((2, 64), dtype=np.int64)}
     obs["image"][..., 0] = _views(2).numpy()
-    from sb3_polco.text import HashingTokenizer
-
     obs["mission"][:] = [HashingTokenizer().encode(TEXTS[0]), HashingTokenizer().encode(TEXTS[1])]
     a = ensemble.step(None, obs)
     b = loaded.step(None, obs)
@@ -75,22 +74,72 @@ def test_ensemble_bad_input():
         ConstraintInterpreter.ensemble([members[0], other_vocabulary])
     with pytest.raises(ValueError, match="itself an ensemble"):
         ConstraintInterpreter.ensemble([ConstraintInterpreter.ensemble(members), members[0]])
-    with pytest.raises(ValueError, match="sequential"):
-        dataclasses.replace(default_config("sequential"), members=2)
-    with pytest.raises(ValueError, match="sequential"):
-        pretrain_ensemble(PretrainSettings("sequential"), members=2)
+    # Only the "visited" memory is the same for every member; the latch is each member's own.
+    latch = dataclasses.replace(default_config("sequential"), memory_inputs="latch")
+    with pytest.raises(ValueError, match="visited"):
+        dataclasses.replace(latch, members=2)
+    with pytest.raises(ValueError, match="visited"):
+        pretrain_ensemble(PretrainSettings("sequential", config=latch), members=2)
+    latch_modules = [ConstraintInterpreter(latch, Vocabulary.build(TEXTS)).mask_module for _ in range(2)]
+    with pytest.raises(ValueError, match="member 0 has memory_inputs='latch'"):
+        SequentialMaskEnsemble(latch_modules)
 
 
-def test_pretrain_ensemble_member_zero_is_the_single_model():
+SEQUENTIAL_TEXTS = ["After walking on grass, do not touch water.", "Avoid lava until you have stepped on water."]
+
+
+def _sequential_trajectory(steps=12, n=2, seed=0):
+    """Observations, actions and episode starts of ``n`` envs (random views; one env restarts midway)."""
+    rng = np.random.default_rng(seed)
+    missions = np.stack([HashingTokenizer().encode(SEQUENTIAL_TEXTS[i % 2]) for i in range(n)])
+    for t in range(steps):
+        image = np.zeros((n, 7, 7, 3), dtype=np.uint8)
+        image[..., 0] = _views(n, seed=seed + t).numpy()
+        starts = np.zeros(n, dtype=bool) if t else np.ones(n, dtype=bool)
+        if t == steps // 2:
+            starts[0] = True
+        yield {"image": image, "mission": missions}, rng.integers(0, 3, n), starts
+
+
+def test_sequential_ensemble_averages_members_along_a_trajectory(tmp_path):
+    members = _members("sequential", texts=SEQUENTIAL_TEXTS)
+    ensemble = ConstraintInterpreter.ensemble(members)
+    loaded = load_interpreter(save_interpreter(ensemble, tmp_path / "seq.pt"), kind="sequential")
+    assert isinstance(loaded.mask_module, SequentialMaskEnsemble) and loaded.config.members == 3
+    states = [None] * len(members)
+    ens_state = loaded_state = None
+    for obs, actions, starts in _sequential_trajectory():
+        states = [m.step(s, obs, actions, starts) for m, s in zip(members, states)]
+        ens_state = ensemble.step(ens_state, obs, actions, starts)
+        loaded_state = loaded.step(loaded_state, obs, actions, starts)
+        masks = torch.stack([s.mask for s in states])
+        torch.testing.assert_close(ens_state.mask, masks.mean(dim=0), atol=1e-6, rtol=0)
+        assert torch.equal(ens_state.mask, loaded_state.mask)
+        # One shared memory: the visited types, the same as every member's.
+        assert all(torch.equal(ens_state.hidden[0], s.hidden[0]) for s in states)
+    assert (masks - masks.mean(dim=0)).abs().max() > 1e-3  # the members disagree: not just member 0
+
+
+@pytest.mark.parametrize("kind", ["budgetary", "sequential"])
+def test_pretrain_ensemble_member_zero_is_the_single_model(kind):
     settings = PretrainSettings(
-        "budgetary", trajectories=40, rollout_length=10, epochs=1, batch_trajectories=8, seed=4, threads=1
+        kind, trajectories=40, rollout_length=10, epochs=1, batch_trajectories=8, seed=4, threads=1
     )
-    single, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
-    ensemble, report = pretrain_ensemble(settings, 2, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    single, _ = pretrain(settings, source=SyntheticTextSource(kind), progress=False, log=None)
+    ensemble, report = pretrain_ensemble(settings, 2, source=SyntheticTextSource(kind), progress=False, log=None)
     assert [r["settings"]["seed"] for r in report["members"]] == [4, 5]
     for (name, x), (_, y) in zip(single.mask_module.state_dict().items(),
                                  ensemble.mask_module.members[0].state_dict().items(), strict=True):
         assert torch.equal(x, y), name
+    alone = ensemble.member(0)
+    types = _views()
+    text = "avoid the lava" if kind == "budgetary" else "after grass, do not touch water"
+    for got, want in zip(alone.predict(text, types), single.predict(text, types), strict=True):
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="out of range"):
+        ensemble.member(2)
+    with pytest.raises(ValueError, match="not an ensemble"):
+        single.member(0)
     second = ensemble.mask_module.members[1].state_dict()
     assert any(not torch.equal(x, second[k]) for k, x in single.mask_module.state_dict().items())
     assert set(report["validation"]) >= {"acc", "auc", "mse"}

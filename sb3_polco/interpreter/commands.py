@@ -1,4 +1,4 @@
-"""``polco pretrain`` and ``polco interpreter-eval``: registered into the ``polco`` CLI by
+"""``polco pretrain``, ``polco interpreter-join`` and ``polco interpreter-eval``: registered into the ``polco`` CLI by
 :func:`register`. Each command takes the parsed arguments and returns an exit code; bad input raises
 ``ValueError`` / ``FileNotFoundError`` with a message for the user.
 """
@@ -38,6 +38,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
             else None
         ),
         seed=args.seed,
+        split_seed=args.split_seed,
         threads=args.threads,
     )
     for name in ("trajectories", "rollout_length", "epochs", "batch_trajectories"):
@@ -81,7 +82,12 @@ def _load_model(args: argparse.Namespace):
         return RuleBasedInterpreter().fit(CrowdTextSource(args.kind, "train", data_dir=args.data_dir))
     from sb3_polco.interpreter.io import load_interpreter
 
-    return load_interpreter(args.model, kind=args.kind)
+    model = load_interpreter(args.model, kind=args.kind)
+    if args.member is None:
+        return model
+    if model.config.members == 1:
+        raise ValueError(f"--member {args.member}: {args.model} is a single interpreter, not an ensemble")
+    return model.member(args.member)
 
 
 def cmd_interpreter_eval(args: argparse.Namespace) -> int:
@@ -94,6 +100,8 @@ def cmd_interpreter_eval(args: argparse.Namespace) -> int:
 
     if args.maps < 1:
         raise ValueError(f"--maps must be >= 1, got {args.maps}")
+    if args.member is not None and args.model == "rule":
+        raise ValueError("--member needs an ensemble file from `polco pretrain --members K`, not --model rule")
     torch.set_num_threads(args.threads or min(4, torch.get_num_threads()))
     model = _load_model(args)  # first: a wrong-kind model is the likelier slip than a wrong file
     source = DictTextSource.from_file(args.constraints, args.kind)
@@ -112,6 +120,7 @@ def cmd_interpreter_eval(args: argparse.Namespace) -> int:
     result.update(
         {
             "model": args.model,
+            "member": args.member,
             "constraints": args.constraints,
             "kind": args.kind,
             "seed": args.seed,
@@ -128,6 +137,28 @@ def cmd_interpreter_eval(args: argparse.Namespace) -> int:
     print(f"  cell accuracy {result['acc']:.4f}   ROC AUC {result['auc']:.4f}   MSE(h_C) {result['mse']:.4f}")
     for key, row in result.get("per_key", {}).items():
         print(f"  {key:>14}: acc {row['acc']:.4f}  auc {row['auc']:.4f}  mse {row['mse']:.4f}  maps {row['n_maps']}")
+    return 0
+
+
+def cmd_interpreter_join(args: argparse.Namespace) -> int:
+    """Join interpreter files pre-trained on one split into one ensemble file."""
+    import torch
+
+    from sb3_polco.interpreter.io import load_interpreter, save_interpreter
+    from sb3_polco.interpreter.pretrain import join_interpreters
+
+    torch.set_num_threads(args.threads or min(4, torch.get_num_threads()))
+    models = [load_interpreter(path, kind=args.kind) for path in args.models]  # all read before anything is written
+    ensemble, report = join_interpreters(models, data_dir=args.data_dir, text_source=args.text_source)
+    report["joined_from"] = list(args.models)
+    path = save_interpreter(ensemble, args.out, info=report)
+    report["out"] = str(path)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    v = report["validation"]
+    val = f"validation (held-out texts): acc {v['acc']:.4f}, auc {v['auc']:.4f}, mse {v['mse']:.4f}" if v else ""
+    print(f"saved a {ensemble.config.members}-member {args.kind} ensemble to {path}\n{val}")
     return 0
 
 
@@ -176,12 +207,33 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--members", type=int, default=1,
-        help="K > 1: a deep ensemble of K interpreters trained with seeds SEED..SEED+K-1 (not sequential)",
+        help="K > 1: a deep ensemble of K interpreters trained with seeds SEED..SEED+K-1 (sequential: visited memory only)",
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--split-seed", type=int, default=None,
+        help="seed of the held-out texts only (default: --seed); models pre-trained with one split seed share "
+             "their fitting texts and can be joined with `polco interpreter-join`",
+    )
     p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (default: min(4, cores))")
     p.add_argument("--json", action="store_true", help="print the training report as JSON")
     p.set_defaults(func=cmd_pretrain)
+
+    j = subparsers.add_parser(
+        "interpreter-join",
+        help="join interpreters pre-trained apart into one ensemble",
+        description="Join interpreter files pre-trained on one split (polco pretrain --seed K --split-seed S, "
+        "e.g. in parallel; ensemble files are split into their members) into one deep-ensemble file, "
+        "scored on their shared validation part.",
+    )
+    j.add_argument("models", nargs="+", help="interpreter files from `polco pretrain` (at least two members in all)")
+    j.add_argument("--kind", required=True, choices=KIND_CHOICES)
+    j.add_argument("--out", required=True, help="ensemble file to write (.pt)")
+    j.add_argument("--data-dir", default=None, help="folder of the train texts the members were pre-trained on")
+    j.add_argument("--text-source", choices=("auto", "crowd", "synthetic"), default="auto")
+    j.add_argument("--threads", type=positive_int, default=None)
+    j.add_argument("--json", action="store_true", help="print the report as JSON")
+    j.set_defaults(func=cmd_interpreter_join)
 
     e = subparsers.add_parser(
         "interpreter-eval",
@@ -195,6 +247,8 @@ def register(subparsers) -> None:
         help="interpreter file from `polco pretrain`, or 'rule' for the "
         "rule-based baseline (fitted on the train split of --data-dir)",
     )
+    e.add_argument("--member", type=int, default=None,
+                   help="score only this member (0..K-1) of an ensemble file (default: the whole ensemble)")
     e.add_argument("--constraints", required=True, help="JSON file in the dataset's format (key -> texts)")
     e.add_argument("--kind", required=True, choices=KIND_CHOICES)
     e.add_argument("--data-dir", default=None, help="for --model rule: folder with the train split")

@@ -8,7 +8,12 @@ threshold MSE than its members (docs/INTERPRETER.md, "Ensembles").
 The ensembles keep their members' interface, so a :class:`~sb3_polco.interpreter.model.ConstraintInterpreter`
 with ``InterpreterConfig.members > 1`` is used, saved and loaded like any other: the text vector is the
 concatenation of the members' vectors, M̂_C the mean of their probabilities and ĥ_C the mean of their
-budgets. Sequential interpreters (with a memory state per member) cannot be ensembled yet.
+budgets.
+
+Sequential interpreters can be ensembled when their memory is ``"visited"``: that memory is the set of object
+types stood on this episode, the same for every member given the trajectory, so the members share one memory
+state and differ only in how they read the text and the view. (The ``"latch"`` and ``"cells"`` memories are
+each member's own function of its weights and would need one state per member.)
 """
 
 from __future__ import annotations
@@ -17,8 +22,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_polco.interpreter.mask_module import MaskModule
+from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.threshold_module import ThresholdModule
+
+
+def mean_probability_logits(logits: torch.Tensor) -> torch.Tensor:
+    """Logits of the mean of σ(logits) over the first axis, log(mean σ(l)) - log(mean σ(-l)), in log space."""
+    return torch.logsumexp(F.logsigmoid(logits), dim=0) - torch.logsumexp(F.logsigmoid(-logits), dim=0)
 
 
 class MaskEnsemble(nn.Module):
@@ -49,8 +59,51 @@ class MaskEnsemble(nn.Module):
 
     def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """(N, 7, 7) logits of the mean probability, log(mean σ(l)) - log(mean σ(-l)), computed in log space."""
-        logits = self.member_logits(types, text)
-        return torch.logsumexp(F.logsigmoid(logits), dim=0) - torch.logsumexp(F.logsigmoid(-logits), dim=0)
+        return mean_probability_logits(self.member_logits(types, text))
+
+
+class SequentialMaskEnsemble(MaskEnsemble):
+    """Sequential mask modules with the ``"visited"`` memory whose M̂_C probabilities are averaged.
+
+    The members share one memory state (the visited types, which do not depend on a member's weights): each
+    member is run from it, and member 0's new state is returned (every member's is the same).
+
+    :param members: the members (same sizes, ``memory_inputs="visited"``)
+    """
+
+    def __init__(self, members: list[SequentialMaskModule]) -> None:
+        for i, member in enumerate(members):
+            if getattr(member, "memory_inputs", None) != "visited":
+                raise ValueError(
+                    f"SequentialMaskEnsemble: member {i} has memory_inputs="
+                    f"{getattr(member, 'memory_inputs', None)!r}; only the 'visited' memory is the same for every "
+                    "member (the 'latch' and 'cells' memories are a member's own), so only it can be shared"
+                )
+        super().__init__(members)
+
+    def initial_hidden(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The shared zero memory state (:meth:`SequentialMaskModule.initial_hidden`)."""
+        return self.members[0].initial_hidden(batch, device)
+
+    def member_logits(self, types, text, hidden=None, episode_starts=None):
+        """``((K, T, B, 7, 7) logits of each member, shared memory state after the last view)``."""
+        parts = text.split(self._sizes, dim=-1)
+        outputs = [member(types, part, hidden, episode_starts) for member, part in zip(self.members, parts)]
+        return torch.stack([logits for logits, _ in outputs]), outputs[0][1]
+
+    def forward(self, types, text, hidden=None, episode_starts=None, return_active=False):
+        """Mean-probability masks over a sequence of views (arguments as :meth:`SequentialMaskModule.forward`;
+        ``return_active`` is for pre-training a single member and is refused here)."""
+        if return_active:
+            raise ValueError("SequentialMaskEnsemble: return_active is a pre-training read-out of one member; "
+                             "ensembles are joined after training")
+        logits, hidden = self.member_logits(types, text, hidden, episode_starts)
+        return mean_probability_logits(logits), hidden
+
+    def trigger_logits(self, text: torch.Tensor) -> torch.Tensor:
+        """(B, n_types) logits of the members' mean trigger probability per object type."""
+        parts = text.split(self._sizes, dim=-1)
+        return mean_probability_logits(torch.stack([m.trigger_logits(p) for m, p in zip(self.members, parts)]))
 
 
 class ThresholdEnsemble(nn.Module):

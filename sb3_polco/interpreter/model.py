@@ -26,7 +26,7 @@ from torch import nn
 from sb3_polco.envs.constants import EMPTY
 from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
-from sb3_polco.interpreter.ensemble import MaskEnsemble, ThresholdEnsemble
+from sb3_polco.interpreter.ensemble import MaskEnsemble, SequentialMaskEnsemble, ThresholdEnsemble
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
 from sb3_polco.interpreter.threshold_module import ThresholdModule
@@ -62,7 +62,7 @@ class InterpreterConfig:
     :param mission_length: token slots of the mission observation
     :param n_buckets: hash buckets of the env's tokenizer
     :param members: 1 for one mask and one threshold module; K > 1 for a deep ensemble of K of each
-        (:mod:`~sb3_polco.interpreter.ensemble`; non-sequential kinds), made by
+        (:mod:`~sb3_polco.interpreter.ensemble`; sequential: only with the "visited" memory), made by
         :meth:`ConstraintInterpreter.ensemble` from K interpreters trained with different seeds
     """
 
@@ -87,8 +87,9 @@ class InterpreterConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.members, int) or self.members < 1:
             raise ValueError(f"InterpreterConfig: members={self.members!r}; expected a positive integer")
-        if self.members > 1 and self.kind == "sequential":
-            raise ValueError("InterpreterConfig: sequential interpreters cannot be ensembled (members must be 1)")
+        if self.members > 1 and self.kind == "sequential" and self.memory_inputs != "visited":
+            raise ValueError(f"InterpreterConfig: a sequential ensemble needs memory_inputs='visited' (the memory its "
+                             f"members share), got members={self.members} with {self.memory_inputs!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -215,10 +216,15 @@ class ConstraintInterpreter(nn.Module):
         def threshold_module():
             return ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)
 
-        if self.sequential:
-            self.mask_module = SequentialMaskModule(
+        def sequential_module():
+            return SequentialMaskModule(
                 memory_dim=c.memory_dim, summary_dim=c.summary_dim, memory_inputs=c.memory_inputs, **mask_args
             )
+
+        if self.sequential and c.members > 1:
+            self.mask_module = SequentialMaskEnsemble([sequential_module() for _ in range(c.members)])
+        elif self.sequential:
+            self.mask_module = sequential_module()
         elif c.members > 1:
             self.mask_module = MaskEnsemble([MaskModule(**mask_args) for _ in range(c.members)])
         else:
@@ -256,6 +262,21 @@ class ConstraintInterpreter(nn.Module):
         for target, model in zip(merged.threshold_module.members, models):
             target.load_state_dict(model.threshold_module.state_dict())
         return merged.eval()
+
+    def member(self, index: int) -> ConstraintInterpreter:
+        """Member ``index`` of an ensemble as a single interpreter (a copy, in eval mode), e.g. to score it alone.
+
+        :param index: 0 .. members - 1
+        """
+        k = self.config.members
+        if k == 1:
+            raise ValueError("ConstraintInterpreter.member: this interpreter is not an ensemble (members=1)")
+        if not 0 <= index < k:
+            raise ValueError(f"ConstraintInterpreter.member: index {index} is out of range for {k} members")
+        single = type(self)(dataclasses.replace(self.config, members=1), self.vocabulary).to(self.device)
+        single.mask_module.load_state_dict(self.mask_module.members[index].state_dict())
+        single.threshold_module.load_state_dict(self.threshold_module.members[index].state_dict())
+        return single.eval()
 
     @property
     def sequential(self) -> bool:

@@ -66,8 +66,8 @@ class PretrainSettings:
     :param word_dropout: probability that a training token is replaced by ``UNK`` (regularises the text
         encoders on a few hundred texts; cross-validated on the budgetary train split)
     :param seed: seed of everything
-    :param split_seed: seed of the held-out text split only (``None``: ``seed``), so models with different
-        ``seed`` can be compared on the same held-out texts
+    :param split_seed: seed of the held-out text split and of the permuted copies' synonym draws only
+        (``None``: ``seed``), so models with different ``seed`` can be compared on the same held-out texts
     :param threads: torch CPU threads (``None``: min(4, cores))
     :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
     :param active_weight: sequential: weight of the auxiliary BCE that supervises the memory's read-out
@@ -105,6 +105,16 @@ class PretrainSettings:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("config", "extra")}
         out["config"] = None if self.config is None else self.config.to_dict()
         return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PretrainSettings:
+        """Settings from :meth:`to_dict` (e.g. the ``settings`` of a saved pre-training report)."""
+        data = dict(data)
+        unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"PretrainSettings: unknown settings {sorted(unknown)}")
+        config = data.pop("config", None)
+        return cls(**data, config=None if config is None else InterpreterConfig.from_dict(config))
 
     def resolved(self) -> PretrainSettings:
         """These settings with every ``None`` that means "the kind's default" filled in: what is trained and
@@ -294,8 +304,10 @@ def pretrain_ensemble(
         raise ValueError(f"pretrain_ensemble: members={members!r}; expected at least 2 (use pretrain for one)")
     t0 = time.perf_counter()
     kind = check_kind(settings.kind)
-    if kind == "sequential":  # checked before any training
-        raise ValueError("pretrain_ensemble: sequential interpreters cannot be ensembled yet (use pretrain)")
+    memory = settings.resolved().config.memory_inputs
+    if kind == "sequential" and memory != "visited":  # checked before any training
+        raise ValueError(f"pretrain_ensemble: a sequential ensemble needs the 'visited' memory its members share, "
+                         f"got memory_inputs={memory!r} (use pretrain for one model)")
     split_seed = settings.seed if settings.split_seed is None else settings.split_seed
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
     models, reports = [], []
@@ -307,31 +319,107 @@ def pretrain_ensemble(
         reports.append(report)
     ensemble = ConstraintInterpreter.ensemble(models)
     s = dataclasses.replace(settings.resolved(), split_seed=split_seed)
-    _, val_source, _, n_val = text_split(s, source)
-    validation = {}
-    if n_val:
-        val = collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s))
-        metrics = validation_metrics(ensemble, val)
-        validation = {k: metrics[k] for k in ("acc", "auc", "mse", "bce", "n_maps")}
     report = {
         "kind": kind,
         "settings": s.to_dict(),
         "members": reports,
         "n_parameters": sum(p.numel() for p in ensemble.parameters()),
         "best_epoch": [r["best_epoch"] for r in reports],
-        "validation": validation,
+        "validation": _held_out_validation(ensemble, s, source),
         "total_time_s": round(time.perf_counter() - t0, 1),
         "threads": reports[0]["threads"],
     }
     return ensemble, report
 
 
+#: the settings that decide Stage 1's fitting / validation split (with the split seed)
+_SPLIT_SETTINGS = ("kind", "trajectories", "rollout_length", "val_fraction", "val_trajectories", "entity_permutations")
+
+
+def join_interpreters(
+    models: list[ConstraintInterpreter],
+    source: TextSource | None = None,
+    data_dir: str | None = None,
+    text_source: str = "auto",
+) -> tuple[ConstraintInterpreter, dict]:
+    """Join interpreters pre-trained apart (e.g. in parallel, ``polco pretrain --seed K --split-seed S``) into
+    one deep ensemble, scored on their shared validation part.
+
+    Ensembles among ``models`` are split into their members first. The members must have been pre-trained on
+    one split (the same split seed and budget, as their saved reports record), so they share the fitting texts
+    and the vocabulary, and the validation part is held out from every member. Joining the members of
+    ``pretrain_ensemble(settings, K)`` gives that ensemble again.
+
+    :param models: loaded interpreters (:func:`~sb3_polco.interpreter.io.load_interpreter`), each with the
+        report ``polco pretrain`` saved in its ``info``
+    :param source: the train texts the members were pre-trained on (``None``: from ``data_dir``)
+    :return: ``(ensemble in eval mode, report)``, the report as :func:`pretrain_ensemble`'s
+    """
+    singles, reports = [], []
+    for i, model in enumerate(models):
+        info = getattr(model, "info", None) or {}
+        k = model.config.members
+        parts = [model] if k == 1 else [model.member(j) for j in range(k)]
+        recorded = [info] if k == 1 else list(info.get("members", []))
+        if len(recorded) != k or not all(isinstance(r, dict) and "settings" in r for r in recorded):
+            raise ValueError(f"join_interpreters: model {i} does not record the pre-training settings of its "
+                             f"{k} member(s); join files written by `polco pretrain`")
+        singles += parts
+        reports += recorded
+    if len(singles) < 2:
+        raise ValueError(f"join_interpreters: got {len(singles)} member(s) in all; an ensemble needs at least 2")
+    settings = [_recorded_settings(r) for r in reports]
+    first = settings[0]
+    for j, other in enumerate(settings[1:], start=1):
+        for name in (*_SPLIT_SETTINGS, "split_seed"):
+            if getattr(other, name) != getattr(first, name):
+                raise ValueError(
+                    f"join_interpreters: member {j} was pre-trained with {name}={getattr(other, name)!r}, member 0 "
+                    f"with {getattr(first, name)!r}; members must share one split (polco pretrain --split-seed)"
+                )
+    text_sources = {r.get("text_source") for r in reports}
+    source = source or make_text_source(first.kind, "train", data_dir=data_dir, source=text_source)
+    if text_sources != {type(source).__name__}:
+        raise ValueError(f"join_interpreters: the members were pre-trained on {sorted(map(str, text_sources))} texts, "
+                         f"not {type(source).__name__}: pass the same data folder (--data-dir)")
+    ensemble = ConstraintInterpreter.ensemble(singles)
+    report = {
+        "kind": first.kind,
+        "settings": first.to_dict(),
+        "text_source": type(source).__name__,
+        "members": reports,
+        "n_parameters": sum(p.numel() for p in ensemble.parameters()),
+        "best_epoch": [r.get("best_epoch") for r in reports],
+        "validation": _held_out_validation(ensemble, first, source),
+    }
+    return ensemble, report
+
+
+def _recorded_settings(report: dict) -> PretrainSettings:
+    """The resolved settings a pre-training report records (its split seed filled in)."""
+    s = PretrainSettings.from_dict(report["settings"]).resolved()
+    return dataclasses.replace(s, split_seed=s.seed if s.split_seed is None else s.split_seed)
+
+
+def _held_out_validation(model: ConstraintInterpreter, s: PretrainSettings, source: TextSource) -> dict:
+    """Validation metrics of ``model`` on the held-out part of ``s`` (its split seed resolved); ``{}`` if none."""
+    _, val_source, _, n_val = text_split(s, source)
+    if not n_val:
+        return {}
+    val = collect_rollouts(s.kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s))
+    metrics = validation_metrics(model, val)
+    return {k: metrics[k] for k in ("acc", "auc", "mse", "bce", "n_maps")}
+
+
 def text_split(s: PretrainSettings, source: TextSource):
     """``(fit texts, validation texts or None, fit trajectories, validation trajectories)`` of ``s``: the split
     Stage 1 trains and validates on (also used to rebuild it for an existing model, e.g. by the experiments)."""
-    fit_source, val_source = split_texts(source, s.val_fraction, s.seed if s.split_seed is None else s.split_seed)
+    split_seed = s.seed if s.split_seed is None else s.split_seed
+    fit_source, val_source = split_texts(source, s.val_fraction, split_seed)
     if s.entity_permutations:
-        fit_source = augment_entity_permutations(fit_source, s.seed)
+        # Seeded by the split too: models compared on one split (e.g. an ensemble's members) fit the same
+        # texts, and so share one vocabulary.
+        fit_source = augment_entity_permutations(fit_source, split_seed)
     n_val = round(s.trajectories * s.val_trajectories) if val_source is not None else 0
     return fit_source, val_source, s.trajectories - n_val, n_val
 
