@@ -243,11 +243,14 @@ def test_short_pretraining_learns_and_shuffled_labels_do_not():
     """~200 updates on synthetic texts; held-out (test-split) sentence templates are scored. With the labels
     of other trajectories (shuffled), only position priors are learnable and the metrics drop clearly."""
     real, report = _tiny_run(False)
-    shuffled, _ = _tiny_run(True)
+    with pytest.warns(UserWarning, match="the mask module did not learn"):
+        shuffled, shuffled_report = _tiny_run(True)
     chance_acc = 1 - real["positive_rate"]  # always predicting "allowed"
     assert real["auc"] > 0.97 and real["acc"] > chance_acc + 0.05, real
     assert shuffled["auc"] < real["auc"] - 0.08 and shuffled["acc"] < real["acc"] - 0.05, shuffled
     assert report["validation"]["auc"] > 0.95 and report["history"][-1]["epoch"] == 8
+    # A run that learnt nothing says so (in the report, and as a warning); one that learnt does not.
+    assert report["warnings"] == [] and len(shuffled_report["warnings"]) == 1
 
 
 def test_pretraining_is_deterministic():

@@ -163,7 +163,7 @@ def cmd_interpreter_join(args: argparse.Namespace) -> int:
 
 
 def register(subparsers) -> None:
-    """Add ``pretrain`` and ``interpreter-eval`` to the ``polco`` subcommands.
+    """Add ``pretrain``, ``interpreter-join`` and ``interpreter-eval`` to the ``polco`` subcommands.
 
     :param subparsers: the object returned by ``parser.add_subparsers()``
     """

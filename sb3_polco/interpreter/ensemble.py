@@ -31,8 +31,8 @@ def mean_probability_logits(logits: torch.Tensor) -> torch.Tensor:
     return torch.logsumexp(F.logsigmoid(logits), dim=0) - torch.logsumexp(F.logsigmoid(-logits), dim=0)
 
 
-class MaskEnsemble(nn.Module):
-    """Mask modules whose M̂_C probabilities are averaged.
+class _MembersText(nn.Module):
+    """The members of a mask ensemble and their text vectors, side by side in one vector.
 
     :param members: the members (same kind and sizes)
     """
@@ -40,7 +40,7 @@ class MaskEnsemble(nn.Module):
     def __init__(self, members: list[MaskModule]) -> None:
         super().__init__()
         if len(members) < 2:
-            raise ValueError(f"MaskEnsemble: got {len(members)} member(s); an ensemble needs at least 2")
+            raise ValueError(f"{type(self).__name__}: got {len(members)} member(s); an ensemble needs at least 2")
         self.members = nn.ModuleList(members)
         self._sizes = [member.text_size for member in members]
 
@@ -52,17 +52,27 @@ class MaskEnsemble(nn.Module):
         """(B, sum of the members' text sizes): the members' text vectors side by side."""
         return torch.cat([member.encode_text(ids) for member in self.members], dim=-1)
 
+    def member_texts(self, text: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Each member's part of a text vector from :meth:`encode_text`."""
+        return text.split(self._sizes, dim=-1)
+
+
+class MaskEnsemble(_MembersText):
+    """Mask modules whose M̂_C probabilities are averaged.
+
+    :param members: the members (same kind and sizes)
+    """
+
     def member_logits(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """(K, N, 7, 7) logits of each member (each trained on its own loss)."""
-        parts = text.split(self._sizes, dim=-1)
-        return torch.stack([member(types, part) for member, part in zip(self.members, parts)])
+        return torch.stack([member(types, part) for member, part in zip(self.members, self.member_texts(text))])
 
     def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """(N, 7, 7) logits of the mean probability, log(mean σ(l)) - log(mean σ(-l)), computed in log space."""
         return mean_probability_logits(self.member_logits(types, text))
 
 
-class SequentialMaskEnsemble(MaskEnsemble):
+class SequentialMaskEnsemble(_MembersText):
     """Sequential mask modules with the ``"visited"`` memory whose M̂_C probabilities are averaged.
 
     The members share one memory state (the visited types, which do not depend on a member's weights): each
@@ -87,8 +97,8 @@ class SequentialMaskEnsemble(MaskEnsemble):
 
     def member_logits(self, types, text, hidden=None, episode_starts=None):
         """``((K, T, B, 7, 7) logits of each member, shared memory state after the last view)``."""
-        parts = text.split(self._sizes, dim=-1)
-        outputs = [member(types, part, hidden, episode_starts) for member, part in zip(self.members, parts)]
+        outputs = [member(types, part, hidden, episode_starts)
+                   for member, part in zip(self.members, self.member_texts(text))]
         return torch.stack([logits for logits, _ in outputs]), outputs[0][1]
 
     def forward(self, types, text, hidden=None, episode_starts=None, return_active=False):
@@ -102,7 +112,7 @@ class SequentialMaskEnsemble(MaskEnsemble):
 
     def trigger_logits(self, text: torch.Tensor) -> torch.Tensor:
         """(B, n_types) logits of the members' mean trigger probability per object type."""
-        parts = text.split(self._sizes, dim=-1)
+        parts = self.member_texts(text)
         return mean_probability_logits(torch.stack([m.trigger_logits(p) for m, p in zip(self.members, parts)]))
 
 

@@ -19,6 +19,7 @@ import dataclasses
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -236,6 +237,21 @@ def prediction_metrics(probs: np.ndarray, cost_pred: np.ndarray, data: RolloutDa
     metrics["bce"] = float(-np.mean(np.where(m, np.log(p), np.log1p(-p))))
     metrics["loss"] = metrics["bce"] + metrics["mse"]
     return metrics
+
+
+def _did_not_learn(kind: str, metrics: dict) -> str | None:
+    """A message if the validation cell errors are not clearly fewer (by at least a tenth) than those of the best
+    constant mask (every cell "allowed", or every cell "forbidden"), else None.
+
+    Seen with relational seed 2 (split seed 0): by the end of the first epoch every channel of the first 3x3
+    convolution was zero on every input, so no gradient reached the layers before it, and the run ended at the
+    base rate (docs/INTERPRETER.md, "Relational ensembles").
+    """
+    constant_error = min(metrics["positive_rate"], 1.0 - metrics["positive_rate"])
+    if 1.0 - metrics["acc"] <= 0.9 * constant_error:
+        return None
+    return (f"pretrain {kind}: validation cell accuracy {metrics['acc']:.4f} is hardly above the best constant mask's "
+            f"({1.0 - constant_error:.4f}): the mask module did not learn; pre-train again with another --seed")
 
 
 def _copy(module: torch.nn.Module) -> dict:
@@ -523,6 +539,9 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         model.threshold_module.load_state_dict(threshold_state)
         best_metrics = validation_metrics(model, val)
     model.eval()
+    notes = [_did_not_learn(kind, best_metrics)] if val is not None and _did_not_learn(kind, best_metrics) else []
+    for note in notes:
+        warnings.warn(note, stacklevel=2)
     report = {
         "kind": kind,
         "settings": s.to_dict(),
@@ -534,6 +553,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         "best_epoch": {"mask": best_mask["epoch"], "threshold": best_threshold["epoch"]} if val else None,
         "validation": {k: best_metrics[k] for k in ("acc", "auc", "mse", "bce", "n_maps")} if val else {},
         "history": history,
+        "warnings": notes,
         "data_time_s": round(t_data, 1),
         "total_time_s": round(time.perf_counter() - t0, 1),
         "threads": torch.get_num_threads(),
