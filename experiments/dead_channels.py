@@ -3,7 +3,8 @@
 A channel that is zero on every cell of every view passes no gradient back, and when a whole layer is dead no
 gradient reaches the layers before it. This prints, per member of an interpreter file and per convolution,
 the fraction of its channels that are zero on every cell of ``--views`` random views (hazards, walls and empty
-cells, seeded) for each of a few constraint texts.
+cells, seeded) for each of a few constraint texts. (With ``conv_activation="leaky_relu"`` such a channel is
+negative everywhere but still passes the leaky slope's gradient.)
 
     python experiments/dead_channels.py runs/rel_ens/relational-ens3.pt --kind relational
 

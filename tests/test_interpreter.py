@@ -261,3 +261,25 @@ def test_pretraining_is_deterministic():
     b, _ = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
     for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
         assert torch.equal(x, y), name
+
+
+def test_conv_activation_option(tmp_path):
+    """leaky_relu (the relational default) changes only the activation (same weights, other masks), is saved
+    with the model, and a config saved before the field existed reads as relu, the activation it was trained
+    with."""
+    assert default_config("relational").conv_activation == "leaky_relu"
+    assert default_config("budgetary").conv_activation == "relu"
+    torch.manual_seed(0)
+    relu = ConstraintInterpreter(dataclasses.replace(default_config("relational"), conv_activation="relu"),
+                                 Vocabulary.build(TEXTS)).eval()
+    leaky = ConstraintInterpreter(dataclasses.replace(relu.config, conv_activation="leaky_relu"), relu.vocabulary)
+    leaky.load_state_dict(relu.state_dict())
+    leaky.eval()
+    types = np.random.default_rng(0).choice([EMPTY, LAVA, GRASS, WATER], size=(4, 7, 7))
+    assert not np.allclose(relu.predict(TEXTS[1], types)[0], leaky.predict(TEXTS[1], types)[0])
+    loaded = load_interpreter(save_interpreter(leaky, tmp_path / "leaky.pt"), kind="relational")
+    np.testing.assert_array_equal(loaded.predict(TEXTS[1], types)[0], leaky.predict(TEXTS[1], types)[0])
+    old = {k: v for k, v in relu.config.to_dict().items() if k != "conv_activation"}
+    assert type(relu.config).from_dict(old).conv_activation == "relu"
+    with pytest.raises(ValueError, match="conv activation must be one of"):
+        ConstraintInterpreter(dataclasses.replace(relu.config, conv_activation="tanh"), relu.vocabulary)

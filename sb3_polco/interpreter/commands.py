@@ -17,10 +17,7 @@ KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
 
 def cmd_pretrain(args: argparse.Namespace) -> int:
     """Run Stage 1 and save the interpreter to ``--out``."""
-    import dataclasses
-
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.model import default_config
     from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain, pretrain_ensemble
 
     settings = PretrainSettings(
@@ -32,11 +29,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         lr=args.lr,
         active_weight=args.active_weight,
         entity_permutations=args.entity_permutations,
-        config=(
-            dataclasses.replace(default_config(args.kind), memory_inputs=args.sequential_memory)
-            if args.sequential_memory is not None
-            else None
-        ),
+        config=_config(args),
         seed=args.seed,
         split_seed=args.split_seed,
         threads=args.threads,
@@ -71,6 +64,18 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         )
         print(f"saved {args.kind} interpreter to {path} ({report['total_time_s']:.0f}s, {report['threads']} threads)\n{val}")
     return 0
+
+
+def _config(args: argparse.Namespace):
+    """The model sizes ``polco pretrain`` asks for: the kind's default with the options given (``None``: all
+    default, so the settings record the default)."""
+    import dataclasses
+
+    from sb3_polco.interpreter.model import default_config
+
+    changes = {name: value for name, value in (("memory_inputs", args.sequential_memory),
+                                                ("conv_activation", args.conv_activation)) if value is not None}
+    return dataclasses.replace(default_config(args.kind), **changes) if changes else None
 
 
 def _load_model(args: argparse.Namespace):
@@ -193,6 +198,10 @@ def register(subparsers) -> None:
         choices=("cells", "latch", "visited"),
         help="sequential: memory of the mask module (default visited: the trigger read from the text once per "
              "object type stood on; latch: judged at every step; cells: the LSTM memory; see docs/INTERPRETER.md)",
+    )
+    p.add_argument(
+        "--conv-activation", choices=("relu", "leaky_relu"), default=None,
+        help="activation after the mask module's convolutions (default: leaky_relu for relational, else relu)",
     )
     p.add_argument(
         "--active-weight",

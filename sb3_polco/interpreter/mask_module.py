@@ -36,8 +36,16 @@ class _TextConvStack(nn.Module):
     it, training sat for many epochs on the text-blind "every hazard is risky" solution).
     """
 
-    def __init__(self, obs_dim: int, text_dim: int, channels: Sequence[int], kernel_sizes: Sequence[int]) -> None:
+    #: name -> activation after each convolution
+    ACTIVATIONS = {"relu": F.relu, "leaky_relu": F.leaky_relu}
+
+    def __init__(
+        self, obs_dim: int, text_dim: int, channels: Sequence[int], kernel_sizes: Sequence[int], activation: str = "relu"
+    ) -> None:
         super().__init__()
+        if activation not in self.ACTIVATIONS:
+            raise ValueError(f"conv activation must be one of {sorted(self.ACTIVATIONS)}, got {activation!r}")
+        self.activation = self.ACTIVATIONS[activation]
         self.kernel_sizes = list(kernel_sizes)
         if len(channels) != len(kernel_sizes):
             raise ValueError(f"conv_channels {list(channels)} and kernel_sizes {list(kernel_sizes)} differ in length")
@@ -54,7 +62,7 @@ class _TextConvStack(nn.Module):
     def forward(self, x: torch.Tensor, tiled_text: torch.Tensor) -> torch.Tensor:
         for conv, k in zip(self.convs, self.kernel_sizes):
             parts = [x, F.max_pool2d(x, 3, stride=1, padding=1)] if k > 1 else [x]
-            x = torch.relu(conv(torch.cat([*parts, tiled_text], dim=1)))
+            x = self.activation(conv(torch.cat([*parts, tiled_text], dim=1)))
         return x if self.convs else torch.cat([x, tiled_text], dim=1)
 
 
@@ -71,6 +79,8 @@ class MaskModule(nn.Module):
         view; 1x1 layers suffice where the mask is a function of the cell's own type)
     :param head_dim: hidden size of the per-cell dense head
     :param pooling: how the text encoder pools the LSTM outputs ("max" or "last")
+    :param conv_activation: activation after each convolution ("relu" or "leaky_relu", which keeps a small
+        gradient where a ReLU channel would be dead)
     """
 
     def __init__(
@@ -84,12 +94,13 @@ class MaskModule(nn.Module):
         kernel_sizes: Sequence[int],
         head_dim: int,
         pooling: str = "max",
+        conv_activation: str = "relu",
     ) -> None:
         super().__init__()
         self.text = TextEncoder(vocab_size, embed_dim, text_hidden, pooling)
         self.text_proj = nn.Linear(text_hidden, text_dim)
         self.obs_embedding = nn.Embedding(MAX_OBJECT_ID + 1, obs_dim)
-        self.convs = _TextConvStack(obs_dim, text_dim, conv_channels, kernel_sizes)
+        self.convs = _TextConvStack(obs_dim, text_dim, conv_channels, kernel_sizes, conv_activation)
         self.cell_channels = self.convs.out_channels
         self.head = self._head(self.cell_channels, head_dim)
 

@@ -50,6 +50,8 @@ class InterpreterConfig:
     :param kernel_sizes: their kernel sizes
     :param head_dim: hidden size of the per-cell head
     :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
+    :param conv_activation: activation after the mask module's convolutions ("relu", or "leaky_relu"; files
+        saved without this field load as "relu")
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
     :param memory_inputs: sequential only: "visited" (:func:`default_config`'s: entity mask times P(active), the
@@ -75,6 +77,7 @@ class InterpreterConfig:
     kernel_sizes: list[int] = field(default_factory=lambda: [1, 1])
     head_dim: int = 32
     text_pooling: str = "max"
+    conv_activation: str = "relu"
     memory_dim: int = 16
     summary_dim: int = 16
     memory_inputs: str = "cells"
@@ -121,7 +124,11 @@ def default_config(kind: str) -> InterpreterConfig:
     """
     check_kind(kind)
     if kind == "relational":
-        return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3])
+        # Leaky ReLU since session 6: with ReLU, one seed in three ended with its first 3x3 layer dead on every
+        # input and learnt nothing (validation acc 0.70); leaky, all three seeds reach 0.963-0.965
+        # (docs/INTERPRETER.md, "Relational ensembles").
+        return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3],
+                                 conv_activation="leaky_relu")
     if kind == "sequential":
         # On the validation part at the default budget the latch beat the LSTM memory (session 3), and the
         # "visited" memory beat the latch (session 5: acc 0.985 -> 0.994; docs/INTERPRETER.md).
@@ -212,6 +219,7 @@ class ConstraintInterpreter(nn.Module):
             kernel_sizes=list(c.kernel_sizes),
             head_dim=c.head_dim,
             pooling=c.text_pooling,
+            conv_activation=c.conv_activation,
         )
         def threshold_module():
             return ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)

@@ -243,14 +243,14 @@ def _did_not_learn(kind: str, metrics: dict) -> str | None:
     """A message if the validation cell errors are not clearly fewer (by at least a tenth) than those of the best
     constant mask (every cell "allowed", or every cell "forbidden"), else None.
 
-    Seen with relational seed 2 (split seed 0): by the end of the first epoch every channel of the first 3x3
+    Seen with relational seed 2 (split seed 0, ReLU convolutions): by the end of the first epoch every channel of the first 3x3
     convolution was zero on every input, so no gradient reached the layers before it, and the run ended at the
     base rate (docs/INTERPRETER.md, "Relational ensembles").
     """
     constant_error = min(metrics["positive_rate"], 1.0 - metrics["positive_rate"])
     if 1.0 - metrics["acc"] <= 0.9 * constant_error:
         return None
-    return (f"pretrain {kind}: validation cell accuracy {metrics['acc']:.4f} is hardly above the best constant mask's "
+    return (f"pretrain {kind}: validation cell accuracy {metrics['acc']:.4f} is not clearly above the best constant mask's "
             f"({1.0 - constant_error:.4f}): the mask module did not learn; pre-train again with another --seed")
 
 
