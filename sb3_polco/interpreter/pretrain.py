@@ -243,9 +243,9 @@ def _did_not_learn(kind: str, metrics: dict) -> str | None:
     """A message if the validation cell errors are not clearly fewer (by at least a tenth) than those of the best
     constant mask (every cell "allowed", or every cell "forbidden"), else None.
 
-    Seen with relational seed 2 (split seed 0, ReLU convolutions): by the end of the first epoch every channel of the first 3x3
-    convolution was zero on every input, so no gradient reached the layers before it, and the run ended at the
-    base rate (docs/INTERPRETER.md, "Relational ensembles").
+    Seen with relational seed 2 (split seed 0, ReLU convolutions): by the end of the first epoch every channel
+    of the first 3x3 convolution was zero on every input, so no gradient reached the layers before it, and the
+    run ended at the base rate (docs/INTERPRETER.md, "Relational ensembles").
     """
     constant_error = min(metrics["positive_rate"], 1.0 - metrics["positive_rate"])
     if 1.0 - metrics["acc"] <= 0.9 * constant_error:
