@@ -42,12 +42,8 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     model = load_interpreter(args.model, kind="sequential")
-    recorded = model.info.get("settings", {}) if isinstance(model.info, dict) else {}
-    # The same fit / validation split as the model's pre-training (seed, fraction, permutations).
-    settings = PretrainSettings("sequential", seed=recorded.get("seed", 0),
-                                val_fraction=recorded.get("val_fraction", 0.1),
-                                split_seed=recorded.get("split_seed"),
-                                entity_permutations=recorded.get("entity_permutations")).resolved()
+    # The same fit / validation split as the model's pre-training, from the settings its file records.
+    settings = PretrainSettings.from_dict(model.info["settings"]).resolved()
     fit, val, _, _ = text_split(settings, make_text_source("sequential", "train", data_dir=args.data_dir))
     for name, source in (("fit", fit), ("validation", val)):
         rows = [(key, text, trigger_probabilities(model, text)) for key in source.keys for text in source.texts(key)]

@@ -117,6 +117,11 @@ class PretrainSettings:
         config = data.pop("config", None)
         return cls(**data, config=None if config is None else InterpreterConfig.from_dict(config))
 
+    @property
+    def effective_split_seed(self) -> int:
+        """The seed of the held-out split: ``split_seed``, else ``seed``."""
+        return self.seed if self.split_seed is None else self.split_seed
+
     def resolved(self) -> PretrainSettings:
         """These settings with every ``None`` that means "the kind's default" filled in: what is trained and
         what a saved interpreter records, so two settings that train the same model compare equal."""
@@ -324,7 +329,7 @@ def pretrain_ensemble(
     if kind == "sequential" and memory != "visited":  # checked before any training
         raise ValueError(f"pretrain_ensemble: a sequential ensemble needs the 'visited' memory its members share, "
                          f"got memory_inputs={memory!r} (use pretrain for one model)")
-    split_seed = settings.seed if settings.split_seed is None else settings.split_seed
+    split_seed = settings.effective_split_seed
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
     models, reports = [], []
     for k in range(members):
@@ -414,7 +419,7 @@ def join_interpreters(
 def _recorded_settings(report: dict) -> PretrainSettings:
     """The resolved settings a pre-training report records (its split seed filled in)."""
     s = PretrainSettings.from_dict(report["settings"]).resolved()
-    return dataclasses.replace(s, split_seed=s.seed if s.split_seed is None else s.split_seed)
+    return dataclasses.replace(s, split_seed=s.effective_split_seed)
 
 
 def _held_out_validation(model: ConstraintInterpreter, s: PretrainSettings, source: TextSource) -> dict:
@@ -430,7 +435,7 @@ def _held_out_validation(model: ConstraintInterpreter, s: PretrainSettings, sour
 def text_split(s: PretrainSettings, source: TextSource):
     """``(fit texts, validation texts or None, fit trajectories, validation trajectories)`` of ``s``: the split
     Stage 1 trains and validates on (also used to rebuild it for an existing model, e.g. by the experiments)."""
-    split_seed = s.seed if s.split_seed is None else s.split_seed
+    split_seed = s.effective_split_seed
     fit_source, val_source = split_texts(source, s.val_fraction, split_seed)
     if s.entity_permutations:
         # Seeded by the split too: models compared on one split (e.g. an ensemble's members) fit the same
@@ -539,8 +544,9 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         model.threshold_module.load_state_dict(threshold_state)
         best_metrics = validation_metrics(model, val)
     model.eval()
-    notes = [_did_not_learn(kind, best_metrics)] if val is not None and _did_not_learn(kind, best_metrics) else []
-    for note in notes:
+    note = _did_not_learn(kind, best_metrics) if val is not None else None
+    notes = [note] if note else []
+    if note:
         warnings.warn(note, stacklevel=2)
     report = {
         "kind": kind,
