@@ -4,10 +4,15 @@ Importing the package registers the Hazard World environments with gymnasium and
 ``"PolcoPolicy"`` and ``"CFPolicy"`` with PCPO, FPO and TRPO.
 """
 
-from sb3_polco.algos import FPO, PCPO, TRPO, CostLoggerCallback, policy_aliases
-from sb3_polco.envs import HazardWorldEnv, HazardWorldVecEnv, LavawallEnv
-from sb3_polco.envs.registration import register_envs
-from sb3_polco.policies import CFPolicy, ConstraintFusionPolicy, PolcoPolicy, PolcoVecEnv
+from sb3_polco.runtime import prepare_openmp
+
+prepare_openmp()  # before torch starts its OpenMP runtime (sb3_polco/runtime.py)
+
+from sb3_polco.algos import FPO, PCPO, TRPO, CostLoggerCallback, policy_aliases  # noqa: E402
+from sb3_polco.envs import HazardWorldEnv, HazardWorldVecEnv, LavawallEnv  # noqa: E402
+from sb3_polco.envs.registration import register_envs  # noqa: E402
+from sb3_polco.policies import CFPolicy, ConstraintFusionPolicy, PolcoPolicy, PolcoVecEnv  # noqa: E402
+from sb3_polco.training import default_hyperparameters  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -28,4 +33,5 @@ __all__ = [
     "PolcoPolicy",
     "PolcoVecEnv",
     "__version__",
+    "default_hyperparameters",
 ]

@@ -79,7 +79,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 #: the ``polco train`` options that are TrainSettings fields (same names); one given overrides the config file
 _TRAIN_OPTIONS = ("env", "algo", "policy", "timesteps", "n_envs", "seed", "data_dir", "text_source", "interpreter",
-                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out", "trained_agent")
+                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out", "trained_agent", "device")
 
 
 def _train_settings(args: argparse.Namespace):
@@ -107,6 +107,9 @@ def _train_settings(args: argparse.Namespace):
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from sb3_polco.runtime import configure_torch
+
+    configure_torch(threads=args.threads)
     from sb3_polco.evaluation import format_summary
     from sb3_polco.training import train
 
@@ -199,6 +202,10 @@ def _add_train_parser(sub) -> None:
     train.add_argument("-i", "--trained-agent", default=None, metavar="MODEL",
                        help="continue training this model.zip for --timesteps more steps (keeps its interpreter "
                             "and hyperparameters; --algo, --policy and --n-envs must match it)")
+    train.add_argument("--device", default=None, help="torch device: cpu, cuda, auto (default: cpu)")
+    train.add_argument("--threads", type=positive_int, default=None,
+                       help="torch CPU threads (default: $OMP_NUM_THREADS, else half the cores: the update uses two "
+                            "threads of its own)")
     train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
     train.add_argument("--json", action="store_true")
     train.set_defaults(func=_cmd_train)

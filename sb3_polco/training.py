@@ -53,6 +53,7 @@ class TrainSettings:
     :param trained_agent: a ``model.zip`` to continue training (as rl-zoo's ``--trained-agent``): its policy,
         interpreter and hyperparameters are kept, ``timesteps`` more steps are taken on top of the model's, and the
         envs are seeded from ``seed`` and the model's step count, so the new leg sees new episodes
+    :param device: torch device of the model (``"cpu"``, ``"cuda"``, ``"auto"``)
     """
 
     env: str = "HazardWorld-Budgetary-v0"
@@ -72,6 +73,7 @@ class TrainSettings:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     out: str | None = None
     trained_agent: str | None = None
+    device: str = "cpu"
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
@@ -84,6 +86,7 @@ class TrainSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r}; expected a positive integer")
+        check_device(self.device)
         if self.ground_truth and self.policy != "PolcoPolicy":
             raise ValueError("ground_truth applies to PolcoPolicy only")
         if self.ground_truth and self.interpreter:
@@ -112,12 +115,41 @@ class TrainSettings:
         return Path(self.out) if self.out else Path("runs") / self.run_name
 
 
+def check_device(device: str) -> None:
+    """Raise ``ValueError`` unless ``device`` is cpu, auto, or a CUDA device torch can use here."""
+    if not isinstance(device, str) or not (device in ("cpu", "auto") or device.startswith("cuda")):
+        raise ValueError(f"device={device!r}; expected cpu, cuda, cuda:N or auto")
+    if device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"device={device!r}, but torch sees no CUDA GPU here")
+
+
 #: Defaults from the paper's Table 4 where they fit a short budget: γ 0.99, γ_C 1.0, GAE λ 0.95, λ_C 0.9,
 #: 10,000-step batches. δ is 0.01 rather than the paper's 1e-3, which needs 25M steps. The policy gradients use the
-#: whole batch and the Fisher-vector products every 10th state (they dominate the update time; docs/PCPO.md).
+#: whole batch; the Fisher-vector products every 20th state, 10 conjugate-gradient iterations (Schulman et al.'s
+#: TRPO) and 5 critic epochs: the products and the critic fit were most of the update time, and these learnt as
+#: well per env step as 10 / 15 / 10 (docs/BENCHMARKS.md, "Training throughput").
 DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "batch_size": 1000,
-                       "sub_sampling_factor": 1, "fisher_sub_sampling_factor": 10}
+                       "sub_sampling_factor": 1, "fisher_sub_sampling_factor": 20, "n_critic_updates": 5,
+                       "cg_max_steps": 10}
 COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
+
+
+def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50) -> dict[str, Any]:
+    """The hyperparameters ``polco train`` gives ``algo`` ("pcpo", "trpo" or "fpo") on a Hazard World VecEnv of
+    ``n_envs`` envs: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but for TRPO, and 10,000-step batches
+    (``n_steps = 10000 // n_envs``). For the SB3 API::
+
+        PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs), policy_kwargs=...)
+    """
+    if algo not in ALGOS:
+        raise ValueError(f"algo={algo!r}; expected one of {', '.join(ALGOS)}")
+    kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // n_envs)}
+    if algo != "trpo":
+        kwargs.update(COST_ALGO_KWARGS)
+    return kwargs
 
 
 def algorithm_class(name: str):
@@ -197,19 +229,25 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
 
 def _new_model(settings: TrainSettings, env, out: Path, progress: bool, log, timings: dict):
     """A fresh model of ``settings`` (pre-training its interpreter first when PolcoPolicy has none)."""
+    interpreter = settings.interpreter
+    if settings.policy == "PolcoPolicy" and not settings.ground_truth and interpreter is None:
+        interpreter = _pretrain(settings, out, progress, log, timings)
+    return build_model(settings, env, out, interpreter)
+
+
+def build_model(settings: TrainSettings, env, out: Path, interpreter: str | None = None):
+    """The model ``polco train`` trains for ``settings`` on ``env`` (TensorBoard logs in ``out/tb``), with
+    ``interpreter`` (default: ``settings.interpreter``) for a learned-input PolcoPolicy."""
     policy_kwargs = dict(settings.policy_kwargs)
     if settings.policy == "PolcoPolicy":
         if settings.ground_truth:
             policy_kwargs["ground_truth"] = True
         else:
-            policy_kwargs["interpreter"] = settings.interpreter or _pretrain(settings, out, progress, log, timings)
+            policy_kwargs["interpreter"] = interpreter or settings.interpreter
 
-    algo_kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // settings.n_envs)}
-    if settings.algo != "trpo":
-        algo_kwargs.update(COST_ALGO_KWARGS)
-    algo_kwargs.update(settings.algo_kwargs)
+    algo_kwargs = {**default_hyperparameters(settings.algo, settings.n_envs), **settings.algo_kwargs}
     return algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
-                                          tensorboard_log=str(out / "tb"), **algo_kwargs)
+                                          tensorboard_log=str(out / "tb"), device=settings.device, **algo_kwargs)
 
 
 def continuation_seed(seed: int, num_timesteps: int) -> int:
@@ -224,7 +262,7 @@ def _load_trained_agent(settings: TrainSettings):
     """The model to continue, checked against the settings (it must be the algorithm, policy and size asked for)."""
     path = settings.trained_agent
     try:
-        model = algorithm_class(settings.algo).load(path, device="cpu")
+        model = algorithm_class(settings.algo).load(path, device=settings.device)
     except Exception as error:  # a zip that is not an SB3 model, or one of another algorithm
         raise ValueError(f"trained agent {path!r} cannot be loaded as a {settings.algo} model: {error}") from error
     policy = type(model.policy).__name__

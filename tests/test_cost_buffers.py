@@ -108,8 +108,9 @@ def test_cost_buffer_stores_costs_and_serves_them(dict_obs):
 
 
 @pytest.mark.parametrize("truncate", [True, False])
-def test_collect_rollouts_bootstraps_costs_on_truncation(truncate):
-    """Truncated episodes get cost += γ_C V_C(terminal obs) (and reward += γ V); terminated ones do not."""
+def test_collect_rollouts_bootstraps_rewards_not_costs_on_truncation(truncate):
+    """Truncated episodes get reward += γ V(terminal obs); their cost stays the step's cost (the time limit ends the
+    episode's cost), and terminated episodes get neither."""
     horizon, limit = 2, 1.0
     env = make_vec_env(RiskyBanditEnv, n_envs=1, seed=0, env_kwargs=dict(horizon=horizon, cost_limit=limit, truncate=truncate))
     model = PCPO("MlpPolicy", env, n_steps=4, batch_size=4, gamma=0.9, cost_gamma=0.5, cost_limit=limit, seed=0)
@@ -124,7 +125,8 @@ def test_collect_rollouts_bootstraps_costs_on_truncation(truncate):
     with th.no_grad():
         terminal_value, terminal_cost_value = (v.item() for v in model.policy.predict_values_and_costs(terminal_obs))
     ends = np.array([False, True, False, True])  # steps 1 and 3 end an episode
-    expected_costs = raw_costs + (ends * 0.5 * terminal_cost_value if truncate else 0.0)
+    assert terminal_cost_value != 0.0  # a bootstrap would show
+    expected_costs = raw_costs
     expected_rewards = raw_rewards + (ends * 0.9 * terminal_value if truncate else 0.0)
     np.testing.assert_allclose(buffer.costs[:, 0], expected_costs, rtol=1e-5)
     np.testing.assert_allclose(buffer.rewards[:, 0], expected_rewards, rtol=1e-5)
@@ -142,3 +144,31 @@ def _last_cost_value(model):
     with th.no_grad():
         last = model.policy.predict_cost_values(th.as_tensor(model._last_obs)).numpy().flatten()
     return last, model._last_episode_starts
+
+
+def _fit_cost_critic(model, n_rollouts):
+    _, callback = model._setup_learn(n_rollouts * model.n_steps * model.n_envs, None)
+    callback.on_training_start(locals(), globals())
+    for _ in range(n_rollouts):
+        assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
+        model._train_critics([])  # the critics only: the policy stays as it is
+
+
+def test_cost_critic_has_a_fixed_point_under_a_time_limit():
+    """On a toy CMDP whose episodes end by a time limit, the cost critic converges to the true expected episode
+    cost (with γ_C = 1; a V_C bootstrap at truncation would make it grow with every fit instead)."""
+    horizon = 10
+    env = make_vec_env(RiskyBanditEnv, n_envs=4, seed=0, env_kwargs=dict(horizon=horizon, cost_limit=3.0, truncate=True))
+    model = PCPO("MlpPolicy", env, n_steps=100, batch_size=100, n_critic_updates=10, learning_rate=3e-3, cost_limit=3.0,
+                 seed=0, policy_kwargs=dict(net_arch=[32]))
+    with th.no_grad():  # a fixed policy: the risky arm with probability sigmoid(0.8) = 0.69 at every step
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.copy_(th.tensor([0.0, 0.8]))
+    first = th.tensor([[0.0, 3.0 / horizon]])
+    times = th.tensor([[t / horizon, 3.0 / horizon] for t in range(horizon)])
+    with th.no_grad():
+        true_cost = model.policy.get_distribution(times).distribution.probs[:, 1].sum().item()
+    _fit_cost_critic(model, 30)
+    with th.no_grad():
+        estimate = model.policy.predict_cost_values(first).item()
+    assert abs(estimate - true_cost) <= 0.05 * true_cost, (estimate, true_cost)

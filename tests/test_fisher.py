@@ -46,8 +46,11 @@ def test_closed_form_matches_double_backward():
     with th.no_grad():
         old = copy.copy(policy_net.get_distribution(obs))
     kl = kl_divergence(policy_net.get_distribution(obs), old).mean()
-    objective = policy_net.get_distribution(obs).distribution.logits[:, 0].mean()
-    params, (g,), grad_kl = model._actor_gradients(kl, [objective])
+    trainable = [param for param in policy_net.parameters() if param.requires_grad]
+    params = [param for param, grad in zip(trainable, th.autograd.grad(kl, trainable, retain_graph=True, allow_unused=True))
+              if grad is not None]
+    grad_kl = model._kl_gradient(params, obs)
+    g = th.zeros(sum(param.numel() for param in params))
     damping = 0.1
     closed_form = categorical_fisher_product(policy_net, params, obs, damping)
     for seed in range(3):

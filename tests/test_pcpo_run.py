@@ -242,3 +242,40 @@ def test_cost_limit_margin_raises_b(monkeypatch):
     assert seen[1] - seen[0] == pytest.approx(2.5)  # same seed, same first rollout
     with pytest.raises(ValueError, match="cost_limit_margin"):
         PCPO("MlpPolicy", bandit_env(), cost_limit_margin=-1.0, **SMALL)
+
+
+def _polco_model(**kwargs):
+    from sb3_polco.envs import HazardWorldVecEnv
+
+    env = HazardWorldVecEnv("budgetary", 4, seed=0)
+    return PCPO("PolcoPolicy", env, n_steps=32, batch_size=64, n_critic_updates=2, seed=0,
+                policy_kwargs=dict(ground_truth=True, **kwargs))
+
+
+def test_critics_fit_beside_the_policy_step_with_the_same_result(monkeypatch):
+    """Separate critic body: the critic fit runs in a second thread, and the model is the one of a sequential
+    update, bit for bit (the two touch disjoint parameters and draw no random numbers of the policy step)."""
+    parallel = _polco_model()
+    assert parallel._critics_run_apart()
+    parallel.learn(3 * 128)
+    sequential = _polco_model()
+    monkeypatch.setattr(sequential, "_critics_run_apart", lambda: False)
+    sequential.learn(3 * 128)
+    for (name, got), expected in zip(parallel.policy.state_dict().items(), sequential.policy.state_dict().values()):
+        assert th.equal(got, expected), name
+    # A shared body (the paper's) would have the critic step move actor layers: one after the other then.
+    assert not _polco_model(share_features_extractor=True)._critics_run_apart()
+
+
+def test_policy_step_in_chunks_equals_one_pass(monkeypatch):
+    """The gradients and line search go over the batch in chunks; the update is that of one pass (to rounding)."""
+    import sb3_polco.algos.pcpo.pcpo as pcpo_module
+
+    whole = _polco_model()
+    whole.learn(128)
+    monkeypatch.setattr(pcpo_module._chunks, "__defaults__", (24,))  # 128 states: chunks of 24, ..., 8
+    chunked = _polco_model()
+    chunked.learn(128)
+    for got, expected in zip(chunked.policy.parameters(), whole.policy.parameters()):
+        assert th.allclose(got, expected, rtol=0, atol=1e-6)
+    assert any(not th.equal(a, b) for a, b in zip(chunked.policy.parameters(), _polco_model().policy.parameters()))

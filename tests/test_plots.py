@@ -62,7 +62,9 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     for seed in (0, 1):
         tiny_learn(root / f"pcpo-s{seed}", seed=seed)
-    tiny_learn(root / "trpo-s0", algo=TRPO)
+    # Another seed than the PCPO runs: on these tiny runs the same seed can give the same curves, and a line
+    # drawn over another would hide it.
+    tiny_learn(root / "trpo-s2", algo=TRPO, seed=2)
     callback = HyperparameterSummaryCallback(settings=TrainSettings(n_envs=2, timesteps=60))
     model = tiny_learn(root / "interp", callback=callback, interpreter=untrained_interpreter("budgetary"))
     torch.set_num_threads(threads)
@@ -120,7 +122,7 @@ def test_event_dir_takes_the_newest_run_and_names_a_missing_one(tmp_path):
 
 def test_plot_curves_writes_a_png_of_the_asked_size(runs, tmp_path, Image):
     root, _, _ = runs
-    methods = {"POLCO": [root / "pcpo-s0", root / "pcpo-s1"], "PN w/ TRPO": [root / "trpo-s0"]}
+    methods = {"POLCO": [root / "pcpo-s0", root / "pcpo-s1"], "PN w/ TRPO": [root / "trpo-s2"]}
     path = plot_curves(methods, tmp_path / "curves.png", title="tiny")
     assert png_size(path) == (4 * 400, 320)  # 4 panels, 400 x 320 each
     with Image.open(path) as image:

@@ -9,7 +9,14 @@ import sb3_polco  # noqa: F401
 from sb3_polco.envs import HazardWorldVecEnv
 from sb3_polco.interpreter.model import ConstraintInterpreter, default_config
 from sb3_polco.policies import ConstraintFusionPolicy, PolcoPolicy, PolcoVecEnv
-from sb3_polco.policies.polco_vec_env import COST_LIMIT_KEY, COST_TOTAL_KEY, MASK_KEY, MEMORY_KEY, OWN_CELL_KEY
+from sb3_polco.policies.polco_vec_env import (
+    COST_LIMIT_KEY,
+    COST_TOTAL_KEY,
+    MASK_KEY,
+    MEMORY_KEY,
+    OWN_CELL_KEY,
+    TIME_LEFT_KEY,
+)
 from sb3_polco.text import CrowdTextSource, SyntheticTextSource, Vocabulary
 
 
@@ -168,3 +175,38 @@ def test_polco_policy_needs_the_wrapper_or_says_so():
         PPO(PolcoPolicy, HazardWorldVecEnv("budgetary", 2), policy_kwargs=dict(ground_truth=True))
     with pytest.raises(ValueError, match="interpreter"):
         PPO(PolcoPolicy, PolcoVecEnv(HazardWorldVecEnv("budgetary", 2)))
+
+
+@pytest.mark.parametrize("ground_truth", [False, True])
+def test_time_left_counts_down_to_the_time_limit(ground_truth):
+    """``polco_time_left`` is 1 at an episode's start, falls by 1/horizon per step, is 0 in the observation the
+    time limit cuts off (the terminal observation) and 1 again in the next episode's first one."""
+    horizon = 8
+    env = PolcoVecEnv(HazardWorldVecEnv("budgetary", 2, seed=0, max_episode_steps=horizon),
+                      None if ground_truth else untrained_interpreter("budgetary"))
+    assert env.tracker.horizon == horizon  # read from the VecEnv
+    obs = env.reset()
+    np.testing.assert_allclose(obs[TIME_LEFT_KEY], 1.0)
+    for step in range(1, horizon + 1):
+        obs, _, dones, infos = env.step(np.full(2, 0))  # turning left never ends an episode early
+        if step < horizon:
+            assert not dones.any()
+            np.testing.assert_allclose(obs[TIME_LEFT_KEY], 1.0 - step / horizon)
+    assert dones.all() and all(info["TimeLimit.truncated"] for info in infos)
+    np.testing.assert_allclose([info["terminal_observation"][TIME_LEFT_KEY][0] for info in infos], 0.0)
+    np.testing.assert_allclose(obs[TIME_LEFT_KEY], 1.0)
+    assert env.observation_space.contains({key: value[0] for key, value in obs.items()})
+
+
+def test_the_critic_reads_the_time_left_and_can_be_told_not_to():
+    env = HazardWorldVecEnv("budgetary", 2, seed=0)
+    on = PPO(PolcoPolicy, PolcoVecEnv(env), policy_kwargs=dict(ground_truth=True), n_steps=8, batch_size=16)
+    obs = on.env.reset()
+    tensor = {key: torch.as_tensor(value) for key, value in obs.items()}
+    later = {**tensor, TIME_LEFT_KEY: torch.zeros_like(tensor[TIME_LEFT_KEY])}
+    with torch.no_grad():
+        assert not torch.equal(on.policy.predict_values(tensor), on.policy.predict_values(later))
+    off = PPO(PolcoPolicy, PolcoVecEnv(env), n_steps=8, batch_size=16,
+              policy_kwargs=dict(ground_truth=True, extractor_kwargs=dict(time_input=False)))
+    with torch.no_grad():
+        assert torch.equal(off.policy.predict_values(tensor), off.policy.predict_values(later))

@@ -6,7 +6,7 @@
 #
 # Where the values come from:
 # - sb3_polco/training.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
-#   batch_size, sub_sampling_factor, fisher_sub_sampling_factor),
+#   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps),
 #   COST_ALGO_KWARGS (cost_gamma, cost_gae_lambda), n_steps = 10000 // n_envs;
 # - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, gamma_C 1.0, lambda_C 0.9, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
@@ -35,7 +35,9 @@ HazardWorld-Budgetary-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
   cost_gamma: 1.0
   cost_gae_lambda: 0.9
   penalty: 1.0
@@ -52,7 +54,9 @@ HazardWorld-Relational-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
   cost_gamma: 1.0
   cost_gae_lambda: 0.9
   penalty: 1.0
@@ -69,7 +73,9 @@ HazardWorld-Sequential-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
   cost_gamma: 1.0
   cost_gae_lambda: 0.9
   penalty: 1.0
@@ -89,7 +95,9 @@ HazardWorld-Lavawall-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
   cost_gamma: 1.0
   cost_gae_lambda: 0.9
   penalty: 1.0

@@ -6,7 +6,7 @@
 #
 # Where the values come from:
 # - sb3_polco/training.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
-#   batch_size, sub_sampling_factor, fisher_sub_sampling_factor), n_steps = 10000 // n_envs;
+#   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps), n_steps = 10000 // n_envs;
 # - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
 # - n_timesteps 200000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
@@ -34,7 +34,9 @@ HazardWorld-Budgetary-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
 
 HazardWorld-Relational-v0:
   n_envs: 50
@@ -48,7 +50,9 @@ HazardWorld-Relational-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
 
 HazardWorld-Sequential-v0:
   n_envs: 50
@@ -62,7 +66,9 @@ HazardWorld-Sequential-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10
 
 HazardWorld-Lavawall-v0:
   n_envs: 50
@@ -79,4 +85,6 @@ HazardWorld-Lavawall-v0:
   gae_lambda: 0.95
   target_kl: 0.01
   sub_sampling_factor: 1
-  fisher_sub_sampling_factor: 10
+  fisher_sub_sampling_factor: 20
+  n_critic_updates: 5
+  cg_max_steps: 10

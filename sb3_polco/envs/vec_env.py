@@ -68,6 +68,7 @@ class HazardWorldVecEnv(VecEnv):
         split = env_kwargs.pop("split", "train")
         self.kind = kind
         self.split = split
+        self.max_episode_steps = int(max_episode_steps)
         self.sampler = EpisodeSampler(kind, split, **env_kwargs)
         self.render_mode = render_mode
         rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(n_envs)]

@@ -15,7 +15,14 @@ from sb3_polco.envs.constants import MAX_OBJECT_ID, VIEW_SIZE
 from sb3_polco.interpreter.cost_estimate import budget_mask
 from sb3_polco.interpreter.model import ConstraintInterpreter
 from sb3_polco.interpreter.own_cell import with_own_cell
-from sb3_polco.policies.polco_vec_env import COST_LIMIT_KEY, COST_TOTAL_KEY, MASK_KEY, MEMORY_KEY, OWN_CELL_KEY
+from sb3_polco.policies.polco_vec_env import (
+    COST_LIMIT_KEY,
+    COST_TOTAL_KEY,
+    MASK_KEY,
+    MEMORY_KEY,
+    OWN_CELL_KEY,
+    TIME_LEFT_KEY,
+)
 from sb3_polco.text import N_BUCKETS
 
 
@@ -46,12 +53,16 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
     :param use_budget_mask: feed M̂_B (ablation "without M_B")
     :param use_threshold_embedding: concatenate the ĥ_C embedding (ablation "without h_C embedding")
     :param embed_dim: channels of the environment (object type) embedding; the paper's 3
-    :param cnn_channels: channels of the 2x2 convolutions
+    :param cnn_channels: channels of the 2x2 convolutions (the paper gives none; 32 rather than 64 in the last one
+        learnt as well and costs half the time of every pass: docs/BENCHMARKS.md)
     :param hidden_dim: dense layer after the CNN
     :param vector_dim: the CNN branch's output vector (the paper's 5)
     :param threshold_dim: size of the ĥ_C embedding
     :param budget_clip: M̂_B is clipped to ``[-budget_clip, budget_clip]`` (violation counts are unbounded)
     :param mask_threshold: binarise M̂_C at this value inside M̂_B, like Ĉ_tot (``None``: soft mask)
+    :param time_input: append the fraction of the episode left (``polco_time_left``) to the features. The cost
+        limit holds for one time-limited episode, so the cost still to come depends on the time left, and a cost
+        critic without it has no well-defined target (docs/DESIGN.md, "Costs under a time limit")
     """
 
     def __init__(
@@ -63,15 +74,19 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
         use_budget_mask: bool = True,
         use_threshold_embedding: bool = True,
         embed_dim: int = 3,
-        cnn_channels: tuple[int, ...] = (16, 32, 64),
+        cnn_channels: tuple[int, ...] = (16, 32, 32),
         hidden_dim: int = 64,
         vector_dim: int = 5,
         threshold_dim: int = 5,
         budget_clip: float = 10.0,
         mask_threshold: float | None = 0.5,
+        time_input: bool = True,
     ):
-        super().__init__(observation_space, vector_dim + (threshold_dim if use_threshold_embedding else 0))
-        missing = {MASK_KEY, COST_LIMIT_KEY, COST_TOTAL_KEY} - set(observation_space.spaces)
+        super().__init__(observation_space,
+                         vector_dim + (threshold_dim if use_threshold_embedding else 0) + int(time_input))
+        self.time_input = time_input
+        missing = {MASK_KEY, COST_LIMIT_KEY, COST_TOTAL_KEY, *([TIME_LEFT_KEY] if time_input else [])} - set(
+            observation_space.spaces)
         if missing:
             raise ValueError(
                 f"PolcoFeaturesExtractor: observation lacks {sorted(missing)}; wrap the env with "
@@ -122,10 +137,12 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
         types = observations["image"][..., 0].long()  # colour and state are functions of the type here
         env = self.env_embedding(types).permute(0, 3, 1, 2)
         x = torch.cat([env, mask[:, None], budget[:, None]], dim=1)
-        vector = self.dense(self.cnn(x))
-        if self.threshold_embedding is None:
-            return vector
-        return torch.cat([vector, self.threshold_embedding(cost_limit[:, None])], dim=1)
+        parts = [self.dense(self.cnn(x))]
+        if self.threshold_embedding is not None:
+            parts.append(self.threshold_embedding(cost_limit[:, None]))
+        if self.time_input:
+            parts.append(observations[TIME_LEFT_KEY])
+        return torch.cat(parts, dim=1) if len(parts) > 1 else parts[0]
 
 
 class ConstraintFusionExtractor(BaseFeaturesExtractor):
@@ -154,7 +171,7 @@ class ConstraintFusionExtractor(BaseFeaturesExtractor):
         text_hidden: int = 32,
         text_dim: int = 5,
         embed_dim: int = 3,
-        cnn_channels: tuple[int, ...] = (16, 32, 64),
+        cnn_channels: tuple[int, ...] = (16, 32, 32),
         hidden_dim: int = 64,
         vector_dim: int = 5,
     ):

@@ -14,6 +14,9 @@ key                    shape        meaning
 ``polco_cost_total``   (1,)         Ĉ_tot: estimated violations so far (true count in GT mode)
 ``polco_own_cell``     (1,)         the remembered object type of the agent's own cell
 ``polco_memory``       (2*m,)       sequential interpreters: LSTM state (h, c) before this view
+``polco_time_left``    (1,)         steps left in the episode / the horizon (1 at the start, 0 at
+                                    the time limit): the constraint is on the cost of one
+                                    time-limited episode, so the cost-to-go depends on it
 =====================  ===========  ==========================================================
 
 It also puts POLCO's cost signal into ``info``: ``estimated_cost`` (the step's cost read from the
@@ -31,7 +34,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from sb3_polco.envs.constants import EMPTY, MAX_OBJECT_ID, VIEW_SIZE
+from sb3_polco.envs.constants import EMPTY, MAX_EPISODE_STEPS, MAX_OBJECT_ID, VIEW_SIZE
 from sb3_polco.interpreter.cost_estimate import step_cost
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterState
 
@@ -40,6 +43,7 @@ COST_LIMIT_KEY = "polco_cost_limit"
 COST_TOTAL_KEY = "polco_cost_total"
 OWN_CELL_KEY = "polco_own_cell"
 MEMORY_KEY = "polco_memory"
+TIME_LEFT_KEY = "polco_time_left"
 ESTIMATED_COST = "estimated_cost"
 ESTIMATED_COST_LIMIT = "estimated_cost_limit"
 
@@ -51,6 +55,7 @@ def polco_observation_space(base: spaces.Dict, memory_dim: int = 0) -> spaces.Di
         COST_LIMIT_KEY: spaces.Box(-np.inf, np.inf, (1,), np.float32),
         COST_TOTAL_KEY: spaces.Box(0.0, np.inf, (1,), np.float32),
         OWN_CELL_KEY: spaces.Box(0, MAX_OBJECT_ID, (1,), np.int64),
+        TIME_LEFT_KEY: spaces.Box(0.0, 1.0, (1,), np.float32),
     }
     if memory_dim:
         extra[MEMORY_KEY] = spaces.Box(-np.inf, np.inf, (2 * memory_dim,), np.float32)
@@ -64,13 +69,29 @@ class InterpreterTracker:
 
     :param interpreter: the constraint interpreter, or ``None`` for ground-truth mode
     :param threshold: a cell counts as forbidden for Ĉ_tot when M̂_C > threshold
+    :param horizon: the episodes' time limit (for ``polco_time_left``)
     """
 
-    def __init__(self, interpreter: ConstraintInterpreter | None, threshold: float = 0.5):
+    def __init__(self, interpreter: ConstraintInterpreter | None, threshold: float = 0.5,
+                 horizon: int = MAX_EPISODE_STEPS):
         self.interpreter = interpreter
         self.threshold = threshold
+        self.horizon = int(horizon)
         self.state: InterpreterState | None = None
         self.gt_cost_total: np.ndarray | None = None
+        self.steps: np.ndarray | None = None  # steps taken in each env's episode so far
+
+    def _count_steps(self, n: int, starts: np.ndarray) -> None:
+        starts = np.asarray(starts, dtype=bool).reshape(n)
+        if self.steps is None or len(self.steps) != n:
+            self.steps = np.zeros(n, dtype=np.int64)
+        else:
+            self.steps += 1
+        self.steps[starts] = 0
+
+    def time_left(self, steps: np.ndarray) -> np.ndarray:
+        """``polco_time_left`` of observations ``steps`` steps into their episodes, shape (n, 1)."""
+        return (np.maximum(self.horizon - steps, 0) / self.horizon).astype(np.float32)[:, None]
 
     @property
     def ground_truth(self) -> bool:
@@ -92,17 +113,21 @@ class InterpreterTracker:
         """Step the interpreter to ``obs`` and return ``obs`` with the POLCO keys added."""
         previous = self.state
         self.state = self.interpreter.step(previous, obs, actions, starts, self.threshold)
-        return self._augment(obs, self.state, previous, starts)
+        if previous is None:
+            self.steps = None
+        self._count_steps(len(self.state.own_cell), starts)
+        return self._augment(obs, self.state, previous, starts, self.steps)
 
     def peek(self, obs: dict[str, np.ndarray], actions: np.ndarray, indices: np.ndarray) -> dict:
         """The augmented observation of ``obs`` for envs ``indices`` continuing their episode, without
         changing the tracked state (for SB3's ``terminal_observation``)."""
         previous = self.state.index(indices)
         state = self.interpreter.step(previous, obs, actions, np.zeros(len(indices), dtype=bool), self.threshold)
-        return self._augment(obs, state, previous, np.zeros(len(indices), dtype=bool))
+        return self._augment(obs, state, previous, np.zeros(len(indices), dtype=bool), self.steps[indices] + 1)
 
-    def _augment(self, obs, state: InterpreterState, previous: InterpreterState | None, starts) -> dict:
+    def _augment(self, obs, state: InterpreterState, previous: InterpreterState | None, starts, steps) -> dict:
         out = dict(obs)
+        out[TIME_LEFT_KEY] = self.time_left(steps)
         out[MASK_KEY] = state.mask.cpu().numpy().astype(np.float32)
         out[COST_LIMIT_KEY] = state.cost_limit.cpu().numpy().astype(np.float32)[:, None]
         out[COST_TOTAL_KEY] = state.cost_total.cpu().numpy().astype(np.float32)[:, None]
@@ -122,6 +147,9 @@ class InterpreterTracker:
     def ground_truth_obs(self, obs: dict, infos: list[dict], starts: np.ndarray, costs: np.ndarray | None) -> dict:
         """``obs`` with the environment's true M_C, h_C and violation count (Table 2(d) setting)."""
         n = len(infos)
+        if costs is None:
+            self.steps = None
+        self._count_steps(n, starts)
         if self.gt_cost_total is None or len(self.gt_cost_total) != n:
             self.gt_cost_total = np.zeros(n)
         if costs is not None:
@@ -132,7 +160,24 @@ class InterpreterTracker:
         out[COST_LIMIT_KEY] = np.array([[info["cost_limit"]] for info in infos], dtype=np.float32)
         out[COST_TOTAL_KEY] = self.gt_cost_total.astype(np.float32)[:, None]
         out[OWN_CELL_KEY] = np.full((n, 1), EMPTY, dtype=np.int64)
+        out[TIME_LEFT_KEY] = self.time_left(self.steps)
         return out
+
+
+def _horizon_of(venv: VecEnv) -> int:
+    """The time limit of a VecEnv's episodes: ``HazardWorldVecEnv.max_episode_steps``, else the first env's
+    ``spec.max_episode_steps``, else Hazard World's 200."""
+    env = venv
+    while isinstance(env, VecEnvWrapper):
+        env = env.venv
+    horizon = getattr(env, "max_episode_steps", None)
+    if horizon is None:
+        try:
+            spec = env.get_attr("spec", [0])[0]
+        except (AttributeError, IndexError):
+            spec = None
+        horizon = getattr(spec, "max_episode_steps", None)
+    return int(horizon) if horizon else MAX_EPISODE_STEPS
 
 
 class PolcoVecEnv(VecEnvWrapper):
@@ -142,14 +187,16 @@ class PolcoVecEnv(VecEnvWrapper):
     :param interpreter: the (frozen) :class:`~sb3_polco.interpreter.model.ConstraintInterpreter`; ``None``
         for ground-truth mode, which reads M_C, h_C and the true cost from ``info``
     :param threshold: a cell counts as forbidden for Ĉ_tot when M̂_C > threshold
+    :param horizon: the episodes' time limit (default: the env's ``max_episode_steps``, else its spec's, else 200)
     """
 
-    def __init__(self, venv: VecEnv, interpreter: ConstraintInterpreter | None = None, threshold: float = 0.5):
+    def __init__(self, venv: VecEnv, interpreter: ConstraintInterpreter | None = None, threshold: float = 0.5,
+                 horizon: int | None = None):
         if not isinstance(venv.observation_space, spaces.Dict) or not {"image", "mission"} <= set(
             venv.observation_space.spaces
         ):
             raise ValueError("PolcoVecEnv: the env must have Hazard World's Dict observation with 'image' and 'mission'")
-        self.tracker = InterpreterTracker(interpreter, threshold)
+        self.tracker = InterpreterTracker(interpreter, threshold, horizon or _horizon_of(venv))
         super().__init__(venv, observation_space=polco_observation_space(venv.observation_space, self.tracker.memory_dim))
         self._actions = np.zeros(self.num_envs, dtype=np.int64)
 
@@ -216,6 +263,7 @@ class PolcoVecEnv(VecEnvWrapper):
                 final[COST_LIMIT_KEY] = np.array([infos[i]["cost_limit"]], dtype=np.float32)
                 final[COST_TOTAL_KEY] = np.array([self.tracker.gt_cost_total[i] + costs[i]], dtype=np.float32)
                 final[OWN_CELL_KEY] = np.array([EMPTY], dtype=np.int64)
+                final[TIME_LEFT_KEY] = self.tracker.time_left(self.tracker.steps[i:i + 1] + 1)[0]
                 terminal[i] = final
         return terminal
 

@@ -2,8 +2,8 @@
 
 The reward part is SB3's :class:`~stable_baselines3.common.buffers.RolloutBuffer` unchanged; the cost part runs the
 same GAE recursion with its own discount ``cost_gamma`` (γ_C, paper: 1.0) and ``cost_gae_lambda`` (λ_C, paper: 0.9).
-The time-limit bootstrap (``cost += γ_C · V_C(terminal_obs)`` on truncation) is applied by the algorithm before
-:meth:`add`, exactly as SB3 does for rewards.
+The algorithm applies the time-limit bootstrap to rewards before :meth:`add`, as SB3 does; costs get none (a
+truncation ends the episode's cost, see ``CostTRPO._bootstrap_truncated``).
 """
 
 from collections.abc import Generator
@@ -107,7 +107,7 @@ class CostBufferMixin:
         """
         Store one step. Positional and other keyword arguments are those of SB3's ``RolloutBuffer.add``.
 
-        :param cost: per-env cost of this step (with the time-limit bootstrap already added on truncation)
+        :param cost: per-env cost of this step
         :param cost_value: cost critic estimate ``V_C(s_t)``
         """
         # Written before the parent's ``add`` because it advances ``self.pos``.

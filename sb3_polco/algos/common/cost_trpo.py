@@ -1,7 +1,7 @@
 """sb3-contrib's TRPO plus everything a constrained algorithm needs from the rollouts: costs, cost critic, cost GAE.
 
-:class:`CostTRPO` is the shared base of :class:`~sb3_polco.PCPO` (which replaces ``train``) and
-:class:`~sb3_polco.algos.FPO` (which shapes the reward and keeps TRPO's ``train``).
+:class:`CostTRPO` is the shared base of :class:`~sb3_polco.PCPO`, whose ``train`` replaces TRPO's and also serves
+the TRPO and FPO baselines (FPO shapes the reward with :meth:`CostTRPO._shape_rewards`).
 """
 
 from collections.abc import Sequence
@@ -17,12 +17,15 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
-from torch import nn
 
 from sb3_polco.algos.common.buffers import CostBufferMixin, CostRolloutBuffer, DictCostRolloutBuffer
 from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs, read_info_values
 from sb3_polco.algos.common.polco_support import PolcoSupportMixin
 from sb3_polco.algos.common.policies import policy_aliases
+
+#: States per critic pass when the values of a finished rollout are computed (large enough to amortise the per-call
+#: cost, small enough for the activations to stay in the CPU caches).
+VALUE_CHUNK_SIZE = 2048
 
 
 class CostTRPO(PolcoSupportMixin, TRPO):
@@ -264,8 +267,11 @@ class CostTRPO(PolcoSupportMixin, TRPO):
     ) -> bool:
         """
         ``OnPolicyAlgorithm.collect_rollouts`` with costs. What differs from the parent is marked ``# [cost]``:
-        the policy pass also predicts ``V_C``; costs and limits are read from the infos and tracked; the time-limit
-        bootstrap is applied to costs as to rewards; the buffer gets costs and cost values.
+        costs and limits are read from the infos and tracked; the time-limit bootstrap applies to rewards only
+        (:meth:`_bootstrap_truncated`); the buffer gets costs and cost values; and the values V and V_C of the
+        rollout's states come from one batched critic pass after the last step instead of one small pass per step
+        (the critic does not change during the rollout, so they are the same values; on the CPU a pass over 50
+        states costs several times its share of a pass over thousands).
 
         :param env: the training environment
         :param callback: callback called at each step (and at the beginning and end of the rollout)
@@ -281,6 +287,7 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         if self.use_sde:
             self.policy.reset_noise(env.num_envs)
 
+        no_values = th.zeros(env.num_envs, 1)  # filled in by `_fill_values` at the end
         # [cost] b uses the episodes finished during this rollout
         self._ep_cost_tracker.start_rollout()
         self._est_cost_tracker.start_rollout()
@@ -292,8 +299,11 @@ class CostTRPO(PolcoSupportMixin, TRPO):
 
             with th.no_grad():
                 obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
-                actions, values, cost_values, log_probs = self.policy.forward_with_costs(obs_tensor)  # [cost]
-            actions = actions.cpu().numpy()
+                # [cost] Actor only: the values of the whole rollout come after it, in one batched pass.
+                distribution = self.policy.get_distribution(obs_tensor)
+                actions = distribution.get_actions()
+                log_probs = distribution.log_prob(actions)
+            actions = actions.reshape((-1, *self.action_space.shape)).cpu().numpy()
 
             new_obs, rewards, dones, infos = env.step(self._clip_actions(actions))
             self.num_timesteps += env.num_envs
@@ -317,14 +327,15 @@ class CostTRPO(PolcoSupportMixin, TRPO):
                 actions,
                 rewards,
                 self._last_episode_starts,  # type: ignore[arg-type]
-                values,
+                no_values,
                 log_probs,
                 cost=costs,  # [cost]
-                cost_value=cost_values,  # [cost]
+                cost_value=no_values,  # [cost]
             )
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
 
+        self._fill_values(rollout_buffer)  # [cost]
         with th.no_grad():
             values, cost_values = self.policy.predict_values_and_costs(obs_as_tensor(new_obs, self.device))  # type: ignore[arg-type]
 
@@ -333,6 +344,27 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+    def _fill_values(self, rollout_buffer: RolloutBuffer) -> None:
+        """Set the buffer's ``values`` and ``cost_values`` (n_steps, n_envs) from the critic, over all its states."""
+        observations = rollout_buffer.observations
+        if isinstance(observations, dict):
+            flat = {key: obs.reshape(-1, *obs.shape[2:]) for key, obs in observations.items()}
+            n_states = len(next(iter(flat.values())))
+        else:
+            flat = observations.reshape(-1, *observations.shape[2:])
+            n_states = len(flat)
+        values, cost_values = [], []
+        with th.no_grad():
+            for start in range(0, n_states, VALUE_CHUNK_SIZE):
+                chunk = slice(start, start + VALUE_CHUNK_SIZE)
+                part = {key: obs[chunk] for key, obs in flat.items()} if isinstance(flat, dict) else flat[chunk]
+                value, cost_value = self.policy.predict_values_and_costs(obs_as_tensor(part, self.device))
+                values.append(value.flatten().cpu().numpy())
+                cost_values.append(cost_value.flatten().cpu().numpy())
+        shape = rollout_buffer.values.shape
+        rollout_buffer.values[:] = np.concatenate(values).reshape(shape)
+        rollout_buffer.cost_values[:] = np.concatenate(cost_values).reshape(shape)  # type: ignore[attr-defined]
 
     def _clip_actions(self, actions: np.ndarray) -> np.ndarray:
         # As OnPolicyAlgorithm.collect_rollouts: unscale squashed actions, else clip Gaussian samples to the bounds.
@@ -368,73 +400,29 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         self, rewards: np.ndarray, costs: np.ndarray, dones: np.ndarray, infos: Sequence[dict[str, Any]]
     ) -> None:
         """
-        Time-limit bootstrap (SB3 issue #633), for rewards and costs alike: a truncated episode did not end, so its
-        last step is credited with the discounted value of the state it was cut off in (in place).
+        Time-limit bootstrap for rewards (SB3 issue #633): a truncated episode did not end, so its last step is
+        credited with the discounted value of the state it was cut off in (in place; the truncated envs of a step
+        share one critic pass).
+
+        Costs are not bootstrapped (``costs`` is left as it is): the cost limit holds for the cost of one
+        time-limited episode, so for costs the time limit is part of the problem and truncation ends the sum as
+        termination does. Bootstrapping V_C there, with γ_C = 1, makes the target the cost until the episode is
+        *won*, which has no fixed point: V_C grew without bound while the episode cost fell (docs/DESIGN.md,
+        "Costs under a time limit").
         """
-        for idx, done in enumerate(dones):
-            if done and infos[idx].get("terminal_observation") is not None and infos[idx].get("TimeLimit.truncated", False):
-                terminal_obs = self.policy.obs_to_tensor(infos[idx]["terminal_observation"])[0]
-                with th.no_grad():
-                    terminal_value, terminal_cost_value = self.policy.predict_values_and_costs(terminal_obs)
-                rewards[idx] += self.gamma * terminal_value.item()
-                costs[idx] += self.cost_gamma * terminal_cost_value.item()
-
-    # ----------------------------------------------------------------------------------------------------------------
-    # Actor gradients
-    # ----------------------------------------------------------------------------------------------------------------
-    def _actor_gradients(
-        self, kl_div: th.Tensor, objectives: Sequence[th.Tensor]
-    ) -> tuple[list[nn.Parameter], list[th.Tensor], th.Tensor]:
-        """
-        Flat gradients of several surrogate objectives and of the KL, w.r.t. the actor parameters.
-
-        The actor parameters are those that require a gradient and that the KL depends on. Unlike TRPO's
-        name-based filter, this skips frozen parameters (e.g. a pre-trained interpreter: ``autograd.grad`` fails on
-        tensors that do not require grad) and critic-only parameters of any custom policy.
-
-        :param kl_div: mean KL divergence between the current and the old policy (graph kept for Fisher products)
-        :param objectives: scalar surrogate objectives
-        :return: actor parameters, one flat gradient per objective, flat KL gradient (with graph)
-        """
-        trainable = [param for param in self.policy.parameters() if param.requires_grad]
-        kl_grads = th.autograd.grad(kl_div, trainable, create_graph=True, allow_unused=True)
-        actor_params = [param for param, grad in zip(trainable, kl_grads, strict=True) if grad is not None]
-        grad_kl = th.cat([grad.reshape(-1) for grad in kl_grads if grad is not None])
-
-        flat_objective_grads = []
-        for objective in objectives:
-            grads = th.autograd.grad(objective, actor_params, retain_graph=True, allow_unused=True)
-            flat_objective_grads.append(
-                th.cat([(th.zeros_like(p) if g is None else g).reshape(-1) for p, g in zip(actor_params, grads, strict=True)])
-            )
-        return actor_params, flat_objective_grads, grad_kl
-
-    def _objective_gradients(self, objectives: Sequence[th.Tensor]) -> tuple[list[nn.Parameter], list[th.Tensor]]:
-        """
-        Flat gradients of several surrogate objectives w.r.t. the actor parameters, without the KL's graph.
-
-        The actor parameters are the trainable ones the first objective (the reward surrogate, a function of the
-        action distribution) depends on: frozen parameters and critic-only ones are left out, as in
-        :meth:`_actor_gradients`.
-
-        :param objectives: scalar surrogate objectives, the first one depending on every actor parameter
-        :return: actor parameters, one flat gradient per objective
-        """
-        trainable = [param for param in self.policy.parameters() if param.requires_grad]
-        first = th.autograd.grad(objectives[0], trainable, retain_graph=True, allow_unused=True)
-        actor_params = [param for param, grad in zip(trainable, first, strict=True) if grad is not None]
-        flat = [th.cat([grad.reshape(-1) for grad in first if grad is not None])]
-        for objective in objectives[1:]:
-            grads = th.autograd.grad(objective, actor_params, retain_graph=True, allow_unused=True)
-            flat.append(th.cat([(th.zeros_like(p) if g is None else g).reshape(-1) for p, g in zip(actor_params, grads)]))
-        return actor_params, flat
-
-    def _compute_actor_grad(
-        self, kl_div: th.Tensor, policy_objective: th.Tensor
-    ) -> tuple[list[nn.Parameter], th.Tensor, th.Tensor, list[tuple[int, ...]]]:
-        """TRPO's hook (used by ``TRPO.train``, hence by FPO), on top of :meth:`_actor_gradients`."""
-        actor_params, (policy_objective_gradients,), grad_kl = self._actor_gradients(kl_div, [policy_objective])
-        return actor_params, policy_objective_gradients, grad_kl, [param.shape for param in actor_params]
+        truncated = [idx for idx, done in enumerate(dones)
+                     if done and infos[idx].get("terminal_observation") is not None
+                     and infos[idx].get("TimeLimit.truncated", False)]
+        if not truncated:
+            return
+        terminal = [infos[idx]["terminal_observation"] for idx in truncated]
+        if isinstance(terminal[0], dict):
+            batch = {key: np.stack([obs[key] for obs in terminal]) for key in terminal[0]}
+        else:
+            batch = np.stack(terminal)
+        with th.no_grad():
+            terminal_values = self.policy.predict_values(self.policy.obs_to_tensor(batch)[0])
+        rewards[truncated] += self.gamma * terminal_values.flatten().cpu().numpy()
 
     # ----------------------------------------------------------------------------------------------------------------
     # Logging

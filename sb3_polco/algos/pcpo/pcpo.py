@@ -1,8 +1,10 @@
 """Projection-based Constrained Policy Optimization (PCPO) on top of sb3-contrib's TRPO."""
 
 import copy
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -32,6 +34,53 @@ def _every(observations: th.Tensor | dict[str, th.Tensor], k: int) -> th.Tensor 
     if isinstance(observations, dict):
         return {key: obs[::k] for key, obs in observations.items()}
     return observations[::k]
+
+
+#: Passes of the policy step over the whole batch (gradients, line search) go in chunks of this many states. The
+#: sums are the same; on the CPU a pass over 10,000 states of the POLCO network took 1.5-2.5x as long as the same
+#: pass in chunks of 1,000-2,000, whose activations stay in the caches (docs/BENCHMARKS.md).
+POLICY_CHUNK_SIZE = 2048
+
+
+def _chunks(n_samples: int, size: int = POLICY_CHUNK_SIZE) -> list[slice]:
+    return [slice(start, min(start + size, n_samples)) for start in range(0, n_samples, size)]
+
+
+def _take(observations: th.Tensor | dict[str, th.Tensor], chunk: slice) -> th.Tensor | dict[str, th.Tensor]:
+    if isinstance(observations, dict):
+        return {key: obs[chunk] for key, obs in observations.items()}
+    return observations[chunk]
+
+
+def _flat(grads: Sequence[th.Tensor | None], params: Sequence[nn.Parameter]) -> th.Tensor:
+    """One flat vector of per-parameter gradients (zeros where a parameter got none)."""
+    return th.cat([(th.zeros_like(p) if grad is None else grad).reshape(-1) for p, grad in zip(params, grads, strict=True)])
+
+
+class _Surrogates(NamedTuple):
+    """The batch of one policy step and its surrogates, evaluated chunk by chunk.
+
+    ``reward = mean(A · ratio)`` and ``cost = L̄ · mean(A_C · ratio)`` (L̄ the mean episode length, so the cost
+    surrogate is per episode, like ``b``); :meth:`at` gives one chunk's share of both means.
+    """
+
+    data: CostRolloutBufferSamples
+    actions: th.Tensor
+    advantages: th.Tensor
+    cost_advantages: th.Tensor
+    episode_length: float
+    chunks: list[slice]
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.actions)
+
+    def at(self, policy: ActorCriticPolicy, chunk: slice, with_distribution: bool = False):
+        distribution = policy.get_distribution(_take(self.data.observations, chunk))
+        ratio = th.exp(distribution.log_prob(self.actions[chunk]) - self.data.old_log_prob[chunk])
+        reward = (self.advantages[chunk] * ratio).sum() / self.n_samples
+        cost = self.episode_length * (self.cost_advantages[chunk] * ratio).sum() / self.n_samples
+        return (reward, cost, distribution) if with_distribution else (reward, cost)
 
 
 class PCPO(CostTRPO):
@@ -215,17 +264,43 @@ class PCPO(CostTRPO):
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-
-        # The policy step uses the whole batch at once.
+        # The critics fit in a second thread while the policy step runs, when they share no trainable parameter
+        # with the actor (the policy's default: separate feature extractors). The two touch disjoint parameters,
+        # so the result is the same as one after the other; on the CPU each runs on its own core.
+        # The policy step uses the whole batch at once (this first `get` also flattens the buffer, before the
+        # critic thread reads it).
         data = next(iter(self.rollout_buffer.get(batch_size=None)))
+        apart = self._critics_run_apart()
+        threads = th.get_num_threads()
+        if apart and threads > 1:
+            th.set_num_threads(threads // 2)  # the two update threads share the intra-op threads
+        try:
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                critic_fit = pool.submit(self._train_critics, []) if apart else None
+                step = self._policy_step(data)
+                actor_params, direction, accepted, kl_reached, n_backtracks, logged_b, reward_surrogate, a = step
+                if critic_fit is None:
+                    value_loss, cost_value_loss = self._train_critics(actor_params)
+                else:
+                    value_loss, cost_value_loss = critic_fit.result()
+        finally:
+            th.set_num_threads(threads)
+
+        self._n_updates += 1
+        buffer = self.rollout_buffer
+        self._log_update(buffer, direction, accepted, kl_reached, n_backtracks, logged_b, reward_surrogate, a,
+                         value_loss, cost_value_loss)
+
+    def _policy_step(self, data: CostRolloutBufferSamples) -> tuple:
+        """The projected policy step on the whole batch ``data``, in chunks (see POLICY_CHUNK_SIZE); returns what
+        :meth:`train` logs."""
         data = self._sub_sample(data)
         actions = data.actions.long().flatten() if isinstance(self.action_space, spaces.Discrete) else data.actions
-
+        chunks = _chunks(len(actions))
         with th.no_grad():
             # As TRPO: a shallow copy keeps the old distribution's parameters (no graph) for the KL.
-            old_distribution = copy.copy(self.policy.get_distribution(data.observations))
-        distribution = self.policy.get_distribution(data.observations)
-        ratio = th.exp(distribution.log_prob(actions) - data.old_log_prob)
+            old_distributions = [copy.copy(self.policy.get_distribution(_take(data.observations, chunk)))
+                                 for chunk in chunks]
 
         advantages = data.advantages
         if self.normalize_advantage:
@@ -241,40 +316,44 @@ class PCPO(CostTRPO):
             # TRPO (and FPO): no cost gradient and a satisfied constraint, so the step is the plain reward step
             # and the line search TRPO's (KL <= δ and reward improvement).
             cost_advantages, b = th.zeros_like(cost_advantages), -1.0
-        reward_surrogate = (advantages * ratio).mean()
-        cost_surrogate = episode_length * (cost_advantages * ratio).mean()
-        objectives = [reward_surrogate, cost_surrogate]
+        surrogates = _Surrogates(data, actions, advantages, cost_advantages, episode_length, chunks)
+        actor_params, g, a, reward_surrogate = self._surrogate_gradients(surrogates)
 
         # The Fisher matrix is averaged over every k-th state of the policy batch: the products with it are most of
         # the update's time, and a smaller sample suffices for the curvature (Schulman et al. use 10%).
         fisher_observations = _every(data.observations, self.fisher_sub_sampling_factor)
         if has_closed_form(self.policy):
             # Categorical actions: H v = Jᵀ diag(π) J v, no second-order graph (sb3_polco/algos/common/fisher.py).
-            actor_params, (g, a) = self._objective_gradients(objectives)
             fisher_product = categorical_fisher_product(self.policy, actor_params, fisher_observations, self.cg_damping)
         else:
             # Other distributions: TRPO's Hessian of the mean KL, by a double backward pass.
-            if self.fisher_sub_sampling_factor > 1:
-                with th.no_grad():
-                    old_fisher_distribution = copy.copy(self.policy.get_distribution(fisher_observations))
-                fisher_kl = kl_divergence(self.policy.get_distribution(fisher_observations), old_fisher_distribution).mean()
-            else:
-                fisher_kl = kl_divergence(distribution, old_distribution).mean()
-            actor_params, (g, a), grad_kl = self._actor_gradients(fisher_kl, objectives)
+            grad_kl = self._kl_gradient(actor_params, fisher_observations)
             fisher_product = partial(self.hessian_vector_product, actor_params, grad_kl)
         solve_fisher = partial(conjugate_gradient_solver, fisher_product, max_iter=self.cg_max_steps)
         direction = pcpo_step(g, a, b, self.target_kl, fisher_product, solve_fisher, projection=self.projection)
         if self.recovery_kl_factor is not None:
             direction = limit_recovery(direction, self.recovery_kl_factor * self.target_kl)
 
-        accepted, kl_reached, n_backtracks = self._line_search(
-            actor_params, direction, b, data, actions, advantages, cost_advantages, episode_length, old_distribution
-        )
-        value_loss, cost_value_loss = self._train_critics(actor_params)
+        accepted, kl_reached, n_backtracks = self._line_search(actor_params, direction, b, surrogates, old_distributions)
+        return actor_params, direction, accepted, kl_reached, n_backtracks, logged_b, reward_surrogate, a
 
-        self._n_updates += 1
-        buffer = self.rollout_buffer
-        self.logger.record("train/policy_objective", reward_surrogate.item())
+    def _critics_run_apart(self) -> bool:
+        """Whether the critic fit may run beside the policy step: on the CPU, with no trainable parameter shared
+        between the critics (critic body, value and cost heads) and the rest of the policy."""
+        policy = self.policy
+        if self.device.type != "cpu" or getattr(policy, "share_features_extractor", True):
+            return False
+        critic_modules = [policy.vf_features_extractor, policy.mlp_extractor.value_net, policy.value_net,
+                          policy.cost_value_net]
+        critic = {id(param) for module in critic_modules for param in module.parameters() if param.requires_grad}
+        others = {id(param) for param in policy.parameters() if param.requires_grad} - critic
+        shared = {id(param) for module in critic_modules for param in module.parameters()} & others
+        return not shared
+
+    def _log_update(self, buffer, direction: PCPOStep, accepted: bool, kl_reached: float, n_backtracks: int,
+                    logged_b: float, reward_surrogate: float, a: th.Tensor, value_loss: float,
+                    cost_value_loss: float) -> None:
+        self.logger.record("train/policy_objective", reward_surrogate)
         self.logger.record("train/value_loss", value_loss)
         self.logger.record("train/cost_value_loss", cost_value_loss)
         self.logger.record("train/explained_variance", explained_variance(buffer.values.flatten(), buffer.returns.flatten()))
@@ -308,17 +387,51 @@ class PCPO(CostTRPO):
             return data
         return CostRolloutBufferSamples(_every(data.observations, k), *(tensor[::k] for tensor in data[1:]))
 
+    def _surrogate_gradients(self, surrogates: "_Surrogates") -> tuple[list[nn.Parameter], th.Tensor, th.Tensor, float]:
+        """
+        Flat gradients g and a of the reward and cost surrogates w.r.t. the actor parameters, summed over the chunks.
+
+        The actor parameters are the trainable ones the reward surrogate (a function of the action distribution)
+        depends on: a frozen interpreter and critic-only layers are left out (``autograd.grad`` fails on tensors that
+        do not require grad). Unconstrained (TRPO, FPO): ``a = 0`` without a backward pass.
+
+        :return: actor parameters, g, a, the reward surrogate at θ_k
+        """
+        trainable = [param for param in self.policy.parameters() if param.requires_grad]
+        actor_params: list[nn.Parameter] | None = None
+        g = a = None
+        reward_total = 0.0
+        for chunk in surrogates.chunks:
+            reward, cost = surrogates.at(self.policy, chunk)
+            if actor_params is None:
+                grads = th.autograd.grad(reward, trainable, retain_graph=self.constrained, allow_unused=True)
+                actor_params = [param for param, grad in zip(trainable, grads, strict=True) if grad is not None]
+                g = _flat([grad for grad in grads if grad is not None], actor_params)
+                a = th.zeros_like(g)
+            else:
+                g += _flat(th.autograd.grad(reward, actor_params, retain_graph=self.constrained, allow_unused=True),
+                           actor_params)
+            if self.constrained:
+                a += _flat(th.autograd.grad(cost, actor_params, allow_unused=True), actor_params)
+            reward_total += reward.item()
+        return actor_params, g, a, reward_total
+
+    def _kl_gradient(self, actor_params: list[nn.Parameter], observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
+        """The flat gradient of the mean KL over ``observations`` at θ_k, with its graph (TRPO's Hessian-vector
+        products differentiate it again)."""
+        with th.no_grad():
+            old_distribution = copy.copy(self.policy.get_distribution(observations))
+        kl = kl_divergence(self.policy.get_distribution(observations), old_distribution).mean()
+        grads = th.autograd.grad(kl, actor_params, create_graph=True, allow_unused=True)
+        return _flat(grads, actor_params)
+
     def _line_search(
         self,
         actor_params: list[nn.Parameter],
         direction: PCPOStep,
         b: float,
-        data: CostRolloutBufferSamples,
-        actions: th.Tensor,
-        advantages: th.Tensor,
-        cost_advantages: th.Tensor,
-        episode_length: float,
-        old_distribution: Any,
+        surrogates: "_Surrogates",
+        old_distributions: list[Any],
     ) -> tuple[bool, float, int]:
         """
         Backtracking line search on ``θ_k + α · step``, α = 1, shrink, shrink², ...
@@ -335,18 +448,19 @@ class PCPO(CostTRPO):
             return False, 0.0, 0
 
         # Surrogates at θ_k (ratio = 1): the reward surrogate is the mean advantage, the cost one is 0 (centred).
-        reward_before = advantages.mean().item()
-        cost_before = episode_length * cost_advantages.mean().item()
+        reward_before = surrogates.advantages.mean().item()
+        cost_before = surrogates.episode_length * surrogates.cost_advantages.mean().item()
         cost_slack = max(0.0, -b)
         coefficient = 1.0
         with th.no_grad():
             for n_backtracks in range(self.line_search_max_iter):
                 vector_to_parameters(theta_old + coefficient * direction.step, actor_params)
-                distribution = self.policy.get_distribution(data.observations)
-                ratio = th.exp(distribution.log_prob(actions) - data.old_log_prob)
-                reward_after = (advantages * ratio).mean().item()
-                cost_after = episode_length * (cost_advantages * ratio).mean().item()
-                kl = kl_divergence(distribution, old_distribution).mean().item()
+                reward_after = cost_after = kl = 0.0
+                for chunk, old_distribution in zip(surrogates.chunks, old_distributions, strict=True):
+                    reward, cost, distribution = surrogates.at(self.policy, chunk, with_distribution=True)
+                    reward_after += reward.item()
+                    cost_after += cost.item()
+                    kl += kl_divergence(distribution, old_distribution).sum().item() / surrogates.n_samples
 
                 finite = np.isfinite([reward_after, cost_after, kl]).all()
                 kl_ok = kl <= direction.kl_bound
