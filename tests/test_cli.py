@@ -98,3 +98,11 @@ def test_train_with_bad_data_writes_nothing(tmp_path, capsys):
     assert main(["train", "--data-dir", str(tmp_path / "data"), "--out", str(out), "--timesteps", "64"]) == 2
     assert "budgetary-train.json" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_train_refuses_a_bad_device_before_writing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--device", "gpu", "--out", str(out), "--timesteps", "64", "--ground-truth"]) == 2
+    err = capsys.readouterr().err
+    assert "device='gpu'" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -256,7 +256,8 @@ class PCPO(CostTRPO):
 
     def train(self) -> None:
         """
-        One PCPO update on the collected rollout: projected policy step, then reward and cost critics.
+        One PCPO update on the collected rollout: the projected policy step and the fit of the reward and cost
+        critics (beside it in a second thread when they share no parameter, see :meth:`_critics_run_apart`).
 
         Replaces ``TRPO.train``. What differs: a second surrogate (cost) and its gradient, the projection of the
         reward step (:func:`~sb3_polco.algos.common.projection.pcpo_step`), the line-search acceptance rule, NaN /
@@ -265,10 +266,9 @@ class PCPO(CostTRPO):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         # The critics fit in a second thread while the policy step runs, when they share no trainable parameter
-        # with the actor (the policy's default: separate feature extractors). The two touch disjoint parameters,
-        # so the result is the same as one after the other; on the CPU each runs on its own core.
-        # The policy step uses the whole batch at once (this first `get` also flattens the buffer, before the
-        # critic thread reads it).
+        # with the actor (the policies' default: separate feature extractors). The two touch disjoint parameters,
+        # so the result is the same as one after the other; on the CPU each runs on its own core. The policy step
+        # uses the whole batch at once (this first `get` also flattens the buffer before the critic thread reads it).
         data = next(iter(self.rollout_buffer.get(batch_size=None)))
         apart = self._critics_run_apart()
         threads = th.get_num_threads()
