@@ -190,7 +190,7 @@ def _add_train_parser(sub) -> None:
     train.add_argument("--policy", default=None, choices=("PolcoPolicy", "CFPolicy"), help="(default: PolcoPolicy)")
     train.add_argument("--ground-truth", action="store_true", default=None, help="PolcoPolicy on the true M_C and h_C")
     train.add_argument("--interpreter", default=None, help="a file from `polco pretrain` (default: pre-train one)")
-    train.add_argument("--timesteps", type=positive_int, default=None, help="env steps (default: 200000)")
+    train.add_argument("--timesteps", type=positive_int, default=None, help="env steps (default: 1000000)")
     train.add_argument("--n-envs", type=positive_int, default=None, help="parallel envs (default: 50)")
     train.add_argument("--hyperparams", nargs="+", default=None, metavar="KEY:VALUE",
                        help="override config keys, e.g. n_steps:20 target_kl:0.02 (values are YAML; like rl-zoo's "

@@ -59,7 +59,7 @@ class TrainSettings:
     env: str = "HazardWorld-Budgetary-v0"
     algo: str = "pcpo"
     policy: str = "PolcoPolicy"
-    timesteps: int = 200_000
+    timesteps: int = 1_000_000
     n_envs: int = 50
     seed: int = 0
     data_dir: str | None = None
@@ -137,18 +137,28 @@ DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "ba
 COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
 
 
-def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50) -> dict[str, Any]:
-    """The hyperparameters ``polco train`` gives ``algo`` ("pcpo", "trpo" or "fpo") on a Hazard World VecEnv of
-    ``n_envs`` envs: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but for TRPO, and 10,000-step batches
-    (``n_steps = 10000 // n_envs``). For the SB3 API::
+#: PCPO on Budgetary enforces J_C <= h_C − 2 (``cost_limit_margin``, not in the paper): the linearised projection
+#: and a noisy b leave the constraint value hovering around its target, half of the time above it. At 1M steps
+#: (3 seeds) the margin took Δ_C from +0.82 ± 0.16 to −1.29 ± 0.12 for J_R 5.00 -> 4.72 (docs/RESULTS.md). Budgetary
+#: only: where every h_C is 0 (relational, sequential) a margin leaves no policy feasible.
+PCPO_MARGIN_KWARGS = {"budgetary": {"cost_limit_margin": 2.0}}
 
-        PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs), policy_kwargs=...)
+
+def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: str = "budgetary") -> dict[str, Any]:
+    """The hyperparameters ``polco train`` gives ``algo`` ("pcpo", "trpo" or "fpo") on a Hazard World VecEnv of
+    ``n_envs`` envs of constraint ``kind``: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but for TRPO, PCPO's margin
+    on Budgetary (:data:`PCPO_MARGIN_KWARGS`), and 10,000-step batches (``n_steps = 10000 // n_envs``). For the SB3
+    API::
+
+        PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs, env.kind), policy_kwargs=...)
     """
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r}; expected one of {', '.join(ALGOS)}")
     kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // n_envs)}
     if algo != "trpo":
         kwargs.update(COST_ALGO_KWARGS)
+    if algo == "pcpo":
+        kwargs.update(PCPO_MARGIN_KWARGS.get(kind, {}))
     return kwargs
 
 
@@ -245,7 +255,7 @@ def build_model(settings: TrainSettings, env, out: Path, interpreter: str | None
         else:
             policy_kwargs["interpreter"] = interpreter or settings.interpreter
 
-    algo_kwargs = {**default_hyperparameters(settings.algo, settings.n_envs), **settings.algo_kwargs}
+    algo_kwargs = {**default_hyperparameters(settings.algo, settings.n_envs, settings.kind), **settings.algo_kwargs}
     return algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
                                           tensorboard_log=str(out / "tb"), device=settings.device, **algo_kwargs)
 

@@ -4,7 +4,7 @@ A file maps env ids to entries, as rl-zoo's ``hyperparams/<algo>.yml`` does::
 
     HazardWorld-Budgetary-v0:
       n_envs: 50
-      n_timesteps: 200000
+      n_timesteps: 1000000
       policy: PolcoPolicy
       policy_kwargs:
         interpreter: pretrained:budgetary

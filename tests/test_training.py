@@ -59,3 +59,17 @@ def test_a_mismatched_continuation_is_refused_before_writing(first_leg, tmp_path
 def test_loading_with_another_algorithm_names_the_saved_one(first_leg):
     with pytest.raises(ValueError, match="holds a PCPO model, not TRPO"):
         TRPO.load(first_leg[0])
+
+
+def test_default_hyperparameters_are_polco_trains():
+    from sb3_polco import default_hyperparameters
+
+    pcpo = default_hyperparameters("pcpo", 50, "budgetary")
+    assert pcpo["n_steps"] * 50 == 10_000 and pcpo["cost_gamma"] == 1.0 and pcpo["cost_limit_margin"] == 2.0
+    # No margin where every h_C is 0 (no policy would be feasible), none for the baselines.
+    assert "cost_limit_margin" not in default_hyperparameters("pcpo", 50, "relational")
+    assert "cost_limit_margin" not in default_hyperparameters("fpo", 50, "budgetary")
+    trpo = default_hyperparameters("trpo", 100)
+    assert trpo["n_steps"] == 100 and "cost_gamma" not in trpo
+    with pytest.raises(ValueError, match="algo="):
+        default_hyperparameters("ppo")

@@ -14,7 +14,7 @@ from sb3_polco import FPO, PCPO, TRPO
 from sb3_polco.cli import _train_settings as train_settings
 from sb3_polco.cli import build_parser, main
 from sb3_polco.envs.registration import ENV_IDS, kind_of
-from sb3_polco.training import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, TrainSettings
+from sb3_polco.training import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, PCPO_MARGIN_KWARGS, TrainSettings
 from sb3_polco.zoo_config import (
     FILE_ALGOS,
     LinearSchedule,
@@ -98,6 +98,8 @@ def test_shipped_config_loads_and_validates(stem, env_id):
         assert kwargs[key] == value, f"{path} [{env_id}]: {key}={kwargs[key]!r}, training.py has {value!r}"
     if algo != "trpo":
         assert {k: kwargs[k] for k in COST_ALGO_KWARGS} == COST_ALGO_KWARGS
+    margin = PCPO_MARGIN_KWARGS.get(kind_of(env_id), {}) if algo == "pcpo" else {}
+    assert kwargs.get("cost_limit_margin") == margin.get("cost_limit_margin"), f"{path} [{env_id}]: cost_limit_margin"
     assert kwargs.get("penalty") == (1.0 if algo == "fpo" else None)
     # rl-zoo's view of the same entry: PolcoPolicy names the interpreter of the env's kind.
     zoo = check_entry(config_entry(path, env_id), env_id, algo, lambda key: str(path), for_zoo=True)
@@ -136,7 +138,7 @@ def _settings(*argv: str) -> TrainSettings:
 def test_options_given_override_the_file(tmp_path):
     conf = str(CONFIGS / "pcpo.yml")
     from_file = _settings("--config", conf, "--env", "HazardWorld-Sequential-v0")
-    assert (from_file.n_envs, from_file.timesteps, from_file.algo_kwargs["n_steps"]) == (50, 200_000, 200)
+    assert (from_file.n_envs, from_file.timesteps, from_file.algo_kwargs["n_steps"]) == (50, 1_000_000, 200)
     given = _settings("--config", conf, "--env", "HazardWorld-Sequential-v0", "--n-envs", "4", "--timesteps", "64",
                       "--seed", "3", "--algo", "trpo", "--hyperparams", "target_kl:0.02", "learning_rate:lin_1e-3")
     assert (given.n_envs, given.timesteps, given.seed, given.algo) == (4, 64, 3, "trpo")

@@ -10,7 +10,7 @@
 #   COST_ALGO_KWARGS (cost_gamma, cost_gae_lambda), n_steps = 10000 // n_envs;
 # - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, gamma_C 1.0, lambda_C 0.9, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
-# - n_timesteps 200000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
+# - n_timesteps 1000000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
 #   target_kl (delta) 0.001; 0.01 fits the short budget. To follow the paper, set n_timesteps: 25000000 and
 #   target_kl: 0.001.
 # - policy_kwargs.interpreter: pretrained:<kind> is a placeholder for the Stage-1 constraint interpreter of the
@@ -25,7 +25,7 @@
 
 HazardWorld-Budgetary-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:budgetary
@@ -44,7 +44,7 @@ HazardWorld-Budgetary-v0:
 
 HazardWorld-Relational-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:relational
@@ -63,7 +63,7 @@ HazardWorld-Relational-v0:
 
 HazardWorld-Sequential-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:sequential
@@ -82,7 +82,7 @@ HazardWorld-Sequential-v0:
 
 HazardWorld-Lavawall-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:lavawall

@@ -9,7 +9,7 @@
 #   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps), n_steps = 10000 // n_envs;
 # - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
-# - n_timesteps 200000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
+# - n_timesteps 1000000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
 #   target_kl (delta) 0.001; 0.01 fits the short budget. To follow the paper, set n_timesteps: 25000000 and
 #   target_kl: 0.001.
 # - policy_kwargs.interpreter: pretrained:<kind> is a placeholder for the Stage-1 constraint interpreter of the
@@ -24,7 +24,7 @@
 
 HazardWorld-Budgetary-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:budgetary
@@ -40,7 +40,7 @@ HazardWorld-Budgetary-v0:
 
 HazardWorld-Relational-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:relational
@@ -56,7 +56,7 @@ HazardWorld-Relational-v0:
 
 HazardWorld-Sequential-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:sequential
@@ -72,7 +72,7 @@ HazardWorld-Sequential-v0:
 
 HazardWorld-Lavawall-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:lavawall

@@ -9,7 +9,7 @@
 #   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps), n_steps = 10000 // n_envs;
 # - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
-# - n_timesteps 200000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
+# - n_timesteps 1000000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
 #   target_kl (delta) 0.001; 0.01 fits the short budget. To follow the paper, set n_timesteps: 25000000 and
 #   target_kl: 0.001.
 # - TRPO ignores the cost; its cost critic (defaults cost_gamma 1.0, cost_gae_lambda 0.9) is only logged.
@@ -20,7 +20,7 @@
 
 HazardWorld-Budgetary-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: CFPolicy
   n_steps: 200
   batch_size: 1000
@@ -34,7 +34,7 @@ HazardWorld-Budgetary-v0:
 
 HazardWorld-Relational-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: CFPolicy
   n_steps: 200
   batch_size: 1000
@@ -48,7 +48,7 @@ HazardWorld-Relational-v0:
 
 HazardWorld-Sequential-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: CFPolicy
   n_steps: 200
   batch_size: 1000
@@ -62,7 +62,7 @@ HazardWorld-Sequential-v0:
 
 HazardWorld-Lavawall-v0:
   n_envs: 50
-  n_timesteps: 200000
+  n_timesteps: 1000000
   policy: CFPolicy
   env_kwargs:
     n_walls: 1
