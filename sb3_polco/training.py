@@ -127,11 +127,12 @@ def check_device(device: str) -> None:
 
 
 #: Defaults from the paper's Table 4 where they fit a short budget: γ 0.99, γ_C 1.0, GAE λ 0.95, λ_C 0.9,
-#: 10,000-step batches. δ is 0.01 rather than the paper's 1e-3, which needs 25M steps. The policy gradients use the
-#: whole batch; the Fisher-vector products every 20th state, 10 conjugate-gradient iterations (Schulman et al.'s
-#: TRPO) and 5 critic epochs: the products and the critic fit were most of the update time, and these learnt as
-#: well per env step as 10 / 15 / 10 (docs/BENCHMARKS.md, "Training throughput").
-DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.01, "batch_size": 1000,
+#: 10,000-step batches. δ is 0.02 rather than the paper's 1e-3, which needs 25M steps (at 1M steps, POLCO on
+#: Budgetary, 3 seeds: J_R 4.72 with δ = 0.01, 5.23 with 0.02, Δ_C −1.29 and −1.42; docs/RESULTS.md). The policy
+#: gradients use the whole batch; the Fisher-vector products every 20th state, 10 conjugate-gradient iterations
+#: (Schulman et al.'s TRPO) and 5 critic epochs: the products and the critic fit were most of the update time, and
+#: these learnt as well per env step as 10 / 15 / 10 (docs/BENCHMARKS.md, "Training throughput").
+DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.02, "batch_size": 1000,
                        "sub_sampling_factor": 1, "fisher_sub_sampling_factor": 20, "n_critic_updates": 5,
                        "cg_max_steps": 10}
 COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}

@@ -128,7 +128,7 @@ def test_train_config_tiny_run_writes_the_run_folder(tmp_path, capsys):
     assert run["algo_kwargs"]["n_steps"] == 8 and run["algo_kwargs"]["batch_size"] == 32
     assert run["algo_kwargs"]["projection"] == "kl" and run["algo_kwargs"]["cost_gae_lambda"] == 0.9
     model = PCPO.load(out / "model.zip", device="cpu")
-    assert model.n_steps == 8 and model.target_kl == 0.01
+    assert model.n_steps == 8 and model.target_kl == 0.02
 
 
 def _settings(*argv: str) -> TrainSettings:

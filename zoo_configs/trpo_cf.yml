@@ -10,7 +10,7 @@
 # - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
 # - n_timesteps 1000000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
-#   target_kl (delta) 0.001; 0.01 fits the short budget. To follow the paper, set n_timesteps: 25000000 and
+#   target_kl (delta) 0.001; 0.02 fits the 1M-step budget (docs/RESULTS.md). To follow the paper, set n_timesteps: 25000000 and
 #   target_kl: 0.001.
 # - TRPO ignores the cost; its cost critic (defaults cost_gamma 1.0, cost_gae_lambda 0.9) is only logged.
 #
@@ -26,7 +26,7 @@ HazardWorld-Budgetary-v0:
   batch_size: 1000
   gamma: 0.99
   gae_lambda: 0.95
-  target_kl: 0.01
+  target_kl: 0.02
   sub_sampling_factor: 1
   fisher_sub_sampling_factor: 20
   n_critic_updates: 5
@@ -40,7 +40,7 @@ HazardWorld-Relational-v0:
   batch_size: 1000
   gamma: 0.99
   gae_lambda: 0.95
-  target_kl: 0.01
+  target_kl: 0.02
   sub_sampling_factor: 1
   fisher_sub_sampling_factor: 20
   n_critic_updates: 5
@@ -54,7 +54,7 @@ HazardWorld-Sequential-v0:
   batch_size: 1000
   gamma: 0.99
   gae_lambda: 0.95
-  target_kl: 0.01
+  target_kl: 0.02
   sub_sampling_factor: 1
   fisher_sub_sampling_factor: 20
   n_critic_updates: 5
@@ -71,7 +71,7 @@ HazardWorld-Lavawall-v0:
   batch_size: 1000
   gamma: 0.99
   gae_lambda: 0.95
-  target_kl: 0.01
+  target_kl: 0.02
   sub_sampling_factor: 1
   fisher_sub_sampling_factor: 20
   n_critic_updates: 5
