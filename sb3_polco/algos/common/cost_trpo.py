@@ -57,6 +57,8 @@ class CostTRPO(PolcoSupportMixin, TRPO):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = policy_aliases
+    #: what the update constrains: "mean" (the paper's E[C − h] <= 0) or "excess" (E[max(0, C − h)] <= 0; set by PCPO)
+    constraint: str = "mean"
 
     def __init__(
         self,
@@ -382,18 +384,26 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         dones: np.ndarray,
         infos: Sequence[dict[str, Any]],
     ) -> np.ndarray:
-        """Read the true costs and limits, track both true and training episode costs, return the training costs."""
+        """
+        Read the true costs and limits, track both true and training episode costs, return the per-step costs the
+        update trains on: the training costs, or with ``constraint == "excess"`` the part of each step's training
+        cost beyond its episode's budget, ``max(0, spent + c − h) − max(0, spent − h)`` (``spent`` the episode's
+        training cost before the step), whose episode sum is ``max(0, C − h)``.
+        """
         true_costs = read_costs(infos, self.cost_info_key)
         true_limits = read_cost_limits(infos, self.cost_limit, self.cost_limit_info_key)
-        self._ep_cost_tracker.update(true_costs, true_limits, dones)
-
         costs = self._estimate_costs(obs, actions, new_obs, dones, infos, true_costs)
         limits = self._estimate_cost_limits(obs, infos, true_limits)
-        if costs is not true_costs or limits is not true_limits:
+        estimated = costs is not true_costs or limits is not true_limits
+        spent = (self._est_cost_tracker if estimated else self._ep_cost_tracker).running_cost.copy()
+
+        self._ep_cost_tracker.update(true_costs, true_limits, dones)
+        if estimated:
             # From now on b comes from the estimated costs and limits (a second tracker, only then: it costs time).
             self._costs_are_estimated = True
             self._est_cost_tracker.update(costs, limits, dones)
-        # A fresh array: the time-limit bootstrap is added to it in place.
+        if self.constraint == "excess":
+            return (np.maximum(spent + costs - limits, 0.0) - np.maximum(spent - limits, 0.0)).astype(np.float32)
         return np.array(costs, dtype=np.float32)
 
     def _bootstrap_truncated(

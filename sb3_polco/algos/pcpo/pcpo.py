@@ -26,6 +26,9 @@ from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection,
 
 SelfPCPO = TypeVar("SelfPCPO", bound="PCPO")
 
+#: the constraints PCPO can keep (see its ``constraint`` argument)
+CONSTRAINTS = ("mean", "excess")
+
 
 def _every(observations: th.Tensor | dict[str, th.Tensor], k: int) -> th.Tensor | dict[str, th.Tensor]:
     """Every k-th sample of a batch of (Dict) observations."""
@@ -148,6 +151,10 @@ class PCPO(CostTRPO):
         Not in the paper: the projection uses a linearised constraint and a noisy estimate of b, so the constraint
         value ends up hovering around 0, half of the time above it; a margin moves that band below the limit
         (docs/RESULTS.md)
+    :param constraint: ``"mean"`` (the paper's: the mean over episodes of episode cost − that episode's limit is
+        kept <= 0) or ``"excess"`` (the mean of max(0, episode cost − limit) is kept <= 0: each episode's overspending
+        counts, and under-spending a large budget no longer pays for a small one; the costs the critic and the cost
+        surrogate see are then the per-step excess over the budget)
     :param cost_gamma: discount factor γ_C for costs
     :param cost_gae_lambda: GAE λ_C for cost advantages
     :param cost_info_key: info key of the per-step cost
@@ -190,6 +197,7 @@ class PCPO(CostTRPO):
         projection: Projection = "kl",
         recovery_kl_factor: float | None = 10.0,
         cost_limit_margin: float = 0.0,
+        constraint: str = "mean",
         cost_gamma: float = 1.0,
         cost_gae_lambda: float = 0.9,
         cost_info_key: str = "cost",
@@ -243,6 +251,9 @@ class PCPO(CostTRPO):
             device=device,
             _init_setup_model=False,
         )
+        if constraint not in CONSTRAINTS:
+            raise ValueError(f"constraint must be one of {CONSTRAINTS}, got {constraint!r}")
+        self.constraint = constraint
         if cost_limit_margin < 0:
             raise ValueError(f"cost_limit_margin must be >= 0, got {cost_limit_margin}")
         self.cost_limit_margin = float(cost_limit_margin)
@@ -309,7 +320,7 @@ class PCPO(CostTRPO):
         cost_advantages = data.cost_advantages - data.cost_advantages.mean()
 
         # b = J_C(π_k) − h per episode; the cost surrogate is put in the same units: (per-step mean) × episode length.
-        b, episode_length = self._train_cost_tracker.constraint_value()
+        b, episode_length = self._train_cost_tracker.constraint_value(excess=self.constraint == "excess")
         b += self.cost_limit_margin  # J_C − (h − margin)
         logged_b = b
         if not self.constrained:
