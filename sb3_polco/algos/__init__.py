@@ -1,6 +1,7 @@
 """Constrained policy optimisation for Stable-Baselines3: PCPO, the FPO baseline, and cost logging for any algorithm."""
 
 from sb3_polco.algos.common.callbacks import CostLoggerCallback
+from sb3_polco.algos.common.costs import NonFiniteError
 from sb3_polco.algos.common.wrappers import CostInfoWrapper
 from sb3_polco.algos.fpo import FPO
 from sb3_polco.algos.pcpo import PCPO
@@ -15,5 +16,6 @@ __all__ = [
     "CostInfoWrapper",
     "CostLoggerCallback",
     "CostMultiInputActorCriticPolicy",
+    "NonFiniteError",
     "policy_aliases",
 ]

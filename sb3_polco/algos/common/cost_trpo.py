@@ -19,7 +19,13 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_polco.algos.common.buffers import CostBufferMixin, CostRolloutBuffer, DictCostRolloutBuffer
-from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs, read_info_values
+from sb3_polco.algos.common.costs import (
+    EpisodeCostTracker,
+    check_finite,
+    read_cost_limits,
+    read_costs,
+    read_info_values,
+)
 from sb3_polco.algos.common.polco_support import PolcoSupportMixin
 from sb3_polco.algos.common.policies import policy_aliases
 
@@ -320,6 +326,7 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             if isinstance(self.action_space, spaces.Discrete):
                 actions = actions.reshape(-1, 1)
 
+            check_finite(np.asarray(rewards, dtype=np.float64), "reward", self.num_timesteps)  # [cost]
             costs = self._record_costs(obs_tensor, actions, new_obs, dones, infos)  # [cost]
             rewards = self._shape_rewards(rewards, costs)  # [cost] FPO: r − penalty · c
             self._bootstrap_truncated(rewards, costs, dones, infos)
@@ -392,9 +399,17 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         """
         true_costs = read_costs(infos, self.cost_info_key)
         true_limits = read_cost_limits(infos, self.cost_limit, self.cost_limit_info_key)
+        check_finite(true_costs, "cost", self.num_timesteps, self.cost_info_key)
+        limit_key = None if self.cost_limit is not None else self.cost_limit_info_key
+        check_finite(true_limits, "cost limit", self.num_timesteps, limit_key)
         costs = self._estimate_costs(obs, actions, new_obs, dones, infos, true_costs)
         limits = self._estimate_cost_limits(obs, infos, true_limits)
         estimated = costs is not true_costs or limits is not true_limits
+        if estimated:
+            check_finite(np.asarray(costs, dtype=np.float64), "estimated cost", self.num_timesteps,
+                         self.estimated_cost_info_key)
+            check_finite(np.asarray(limits, dtype=np.float64), "estimated cost limit", self.num_timesteps,
+                         self.estimated_cost_limit_info_key)
         spent = (self._est_cost_tracker if estimated else self._ep_cost_tracker).running_cost.copy()
 
         self._ep_cost_tracker.update(true_costs, true_limits, dones)

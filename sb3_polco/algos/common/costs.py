@@ -66,6 +66,27 @@ def read_cost_limits(
     return read_info_values(infos, cost_limit_info_key, "episode's cost limit (because `cost_limit=None`)", hint)
 
 
+class NonFiniteError(ValueError):
+    """A NaN or infinity where training needs a number (a reward, cost, limit, loss or gradient)."""
+
+
+def check_finite(values: np.ndarray, what: str, step: int, info_key: str | None = None) -> None:
+    """Raise :class:`NonFiniteError` naming the first env whose value is NaN or infinite.
+
+    :param values: one value per env
+    :param what: what the values are ("reward", "cost", ...)
+    :param step: the algorithm's step count (``num_timesteps``), for the message
+    :param info_key: the ``info`` key the values were read from, if any
+    """
+    finite = np.isfinite(values)
+    if finite.all():
+        return
+    env = int(np.flatnonzero(~finite)[0])
+    source = f" (info[{info_key!r}])" if info_key else ""
+    raise NonFiniteError(f"non-finite {what}{source} {float(values[env])!r} from env {env} at step {step}: "
+                         "training would silently stop moving; fix the environment or the value's source")
+
+
 class EpisodeCost(NamedTuple):
     """One finished episode: its total (undiscounted) cost, its cost limit and its length."""
 

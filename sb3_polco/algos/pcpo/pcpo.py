@@ -21,6 +21,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_polco.algos.common.buffers import CostRolloutBufferSamples
 from sb3_polco.algos.common.cost_trpo import CostTRPO
+from sb3_polco.algos.common.costs import NonFiniteError
 from sb3_polco.algos.common.fisher import categorical_fisher_product, has_closed_form
 from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection, limit_recovery, pcpo_step
 
@@ -425,6 +426,10 @@ class PCPO(CostTRPO):
             if self.constrained:
                 a += _flat(th.autograd.grad(cost, actor_params, allow_unused=True), actor_params)
             reward_total += reward.item()
+        for name, gradient in (("reward surrogate gradient g", g), ("cost surrogate gradient a", a)):
+            if not bool(th.isfinite(gradient).all()):
+                raise NonFiniteError(f"non-finite {name} in update {self._n_updates + 1}: a NaN or infinity reached the "
+                                     "advantages or the policy's outputs")
         return actor_params, g, a, reward_total
 
     def _kl_gradient(self, actor_params: list[nn.Parameter], observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
@@ -511,6 +516,9 @@ class PCPO(CostTRPO):
                 cost_value_loss = F.mse_loss(batch.cost_returns, cost_values.flatten())  # type: ignore[attr-defined]
                 value_losses.append(value_loss.item())
                 cost_value_losses.append(cost_value_loss.item())
+                if not np.isfinite([value_losses[-1], cost_value_losses[-1]]).all():
+                    raise NonFiniteError(f"non-finite critic loss (value {value_losses[-1]}, cost value "
+                                         f"{cost_value_losses[-1]}) in update {self._n_updates + 1}")
 
                 self.policy.optimizer.zero_grad()
                 (value_scale * value_loss + cost_scale * cost_value_loss).backward()
