@@ -174,12 +174,15 @@ def test_cost_critic_has_a_fixed_point_under_a_time_limit():
     assert abs(estimate - true_cost) <= 0.05 * true_cost, (estimate, true_cost)
 
 
-def test_excess_constraint_trains_on_the_cost_beyond_each_budget():
-    """``constraint="excess"``: each step's training cost is its part beyond the episode's budget, so an episode's
-    costs sum to max(0, C − h); b is the mean of that over the episodes (under-spending does not offset)."""
+@pytest.mark.parametrize("margin", [0.0, 1.5])
+def test_excess_constraint_trains_on_the_cost_beyond_each_budget(margin):
+    """``constraint="excess"``: each step's training cost is its part beyond the episode's budget h − margin, so an
+    episode's costs sum to max(0, C − h + margin); b is the mean of that over the episodes (under-spending does not
+    offset)."""
     horizon, n_envs = 10, 2
     env = make_vec_env(RiskyBanditEnv, n_envs=n_envs, seed=0, env_kwargs=dict(horizon=horizon, cost_limits=(2.0, 6.0)))
-    model = PCPO("MlpPolicy", env, n_steps=4 * horizon, batch_size=80, cost_limit=None, constraint="excess", seed=0)
+    model = PCPO("MlpPolicy", env, n_steps=4 * horizon, batch_size=80, cost_limit=None, constraint="excess", seed=0,
+                 cost_limit_margin=margin)
     _, callback = model._setup_learn(80, None)
     callback.on_training_start(locals(), globals())
     assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4 * horizon)
@@ -190,13 +193,13 @@ def test_excess_constraint_trains_on_the_cost_beyond_each_budget():
     for k in range(4):
         for e in range(n_envs):
             steps, excess = raw[k * horizon:(k + 1) * horizon, e], stored[k * horizon:(k + 1) * horizon, e]
-            limit = episodes[2 * k + e].limit
+            limit = episodes[2 * k + e].limit - margin
             spent = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
             np.testing.assert_allclose(excess, np.maximum(spent + steps - limit, 0) - np.maximum(spent - limit, 0))
             assert excess.sum() == pytest.approx(max(0.0, steps.sum() - limit))
-    b, _ = model._ep_cost_tracker.constraint_value(excess=True)
-    assert b == pytest.approx(np.mean([max(0.0, ep.cost - ep.limit) for ep in episodes]))
-    mean_b, _ = model._ep_cost_tracker.constraint_value()
+    b, _ = model._ep_cost_tracker.constraint_value(excess=True, margin=margin)
+    assert b == pytest.approx(np.mean([max(0.0, ep.cost - ep.limit + margin) for ep in episodes]))
+    mean_b, _ = model._ep_cost_tracker.constraint_value(margin=margin)
     assert mean_b < b  # the large budget's slack offsets the small one's overspending in the mean only
     with pytest.raises(ValueError, match="constraint"):
         PCPO("MlpPolicy", env, constraint="chance")

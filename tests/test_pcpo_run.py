@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch as th
 from sb3_contrib import TRPO
+from stable_baselines3.common.distributions import kl_divergence
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -279,3 +280,46 @@ def test_policy_step_in_chunks_equals_one_pass(monkeypatch):
     for got, expected in zip(chunked.policy.parameters(), whole.policy.parameters()):
         assert th.allclose(got, expected, rtol=0, atol=1e-6)
     assert any(not th.equal(a, b) for a, b in zip(chunked.policy.parameters(), _polco_model().policy.parameters()))
+
+
+class ThreeDimensionalActions(gym.Env):
+    """Box(3) actions: reward −|a|², cost 1 when a₀ > 0; 10-step episodes."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        action = np.clip(action, -1, 1)
+        obs = np.array([self.t / 10, 0.5], np.float32)
+        return obs, -float(np.sum(action**2)), self.t >= 10, False, {"cost": float(action[0] > 0)}
+
+
+def test_the_line_search_kl_of_multi_dimensional_actions_is_the_batch_mean(monkeypatch):
+    """For Box actions SB3's KL has one value per action dimension: the KL the line search accepts on is the mean
+    over every element (that of the Fisher and of the bound), not the per-state sum."""
+    model = PCPO("MlpPolicy", make_vec_env(ThreeDimensionalActions, n_envs=2, seed=0), n_steps=32, batch_size=64,
+                 cost_limit=100.0, seed=0, policy_kwargs=dict(net_arch=[8]))
+    seen = {}
+    line_search = model._line_search
+
+    def record(actor_params, direction, b, surrogates, old_distributions):
+        result = line_search(actor_params, direction, b, surrogates, old_distributions)
+        seen.update(result=result, surrogates=surrogates, old=old_distributions)
+        return result
+
+    monkeypatch.setattr(model, "_line_search", record)
+    model.learn(64)
+    accepted, kl, _ = seen["result"]
+    assert accepted
+    (chunk,), (old,) = seen["surrogates"].chunks, seen["old"]
+    with th.no_grad():
+        new = model.policy.get_distribution(seen["surrogates"].data.observations[chunk])
+        expected = kl_divergence(new, old)
+    assert expected.ndim == 2 and expected.shape[1] == 3
+    assert kl == pytest.approx(expected.mean().item(), rel=1e-5)

@@ -394,8 +394,8 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         """
         Read the true costs and limits, track both true and training episode costs, return the per-step costs the
         update trains on: the training costs, or with ``constraint == "excess"`` the part of each step's training
-        cost beyond its episode's budget, ``max(0, spent + c − h) − max(0, spent − h)`` (``spent`` the episode's
-        training cost before the step), whose episode sum is ``max(0, C − h)``.
+        cost beyond its episode's budget ``B = h − margin``, ``max(0, spent + c − B) − max(0, spent − B)`` (``spent``
+        the episode's training cost before the step), whose episode sum is ``max(0, C − B)``.
         """
         true_costs = read_costs(infos, self.cost_info_key)
         true_limits = read_cost_limits(infos, self.cost_limit, self.cost_limit_info_key)
@@ -418,7 +418,8 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             self._costs_are_estimated = True
             self._est_cost_tracker.update(costs, limits, dones)
         if self.constraint == "excess":
-            return (np.maximum(spent + costs - limits, 0.0) - np.maximum(spent - limits, 0.0)).astype(np.float32)
+            budget = limits - getattr(self, "cost_limit_margin", 0.0)  # PCPO's margin lowers the budget
+            return (np.maximum(spent + costs - budget, 0.0) - np.maximum(spent - budget, 0.0)).astype(np.float32)
         return np.array(costs, dtype=np.float32)
 
     def _bootstrap_truncated(

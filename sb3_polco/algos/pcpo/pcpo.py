@@ -321,8 +321,9 @@ class PCPO(CostTRPO):
         cost_advantages = data.cost_advantages - data.cost_advantages.mean()
 
         # b = J_C(π_k) − h per episode; the cost surrogate is put in the same units: (per-step mean) × episode length.
-        b, episode_length = self._train_cost_tracker.constraint_value(excess=self.constraint == "excess")
-        b += self.cost_limit_margin  # J_C − (h − margin)
+        # With the margin m the limit is h − m (for "excess": max(0, C − (h − m)), the costs measured against it too).
+        b, episode_length = self._train_cost_tracker.constraint_value(excess=self.constraint == "excess",
+                                                                      margin=self.cost_limit_margin)
         logged_b = b
         if not self.constrained:
             # TRPO (and FPO): no cost gradient and a satisfied constraint, so the step is the plain reward step
@@ -476,7 +477,10 @@ class PCPO(CostTRPO):
                     reward, cost, distribution = surrogates.at(self.policy, chunk, with_distribution=True)
                     reward_after += reward.item()
                     cost_after += cost.item()
-                    kl += kl_divergence(distribution, old_distribution).sum().item() / surrogates.n_samples
+                    # The mean over every element, as the KL of the Fisher and of the bound: Box and MultiBinary
+                    # distributions give one value per action dimension.
+                    chunk_kl = kl_divergence(distribution, old_distribution)
+                    kl += chunk_kl.sum().item() / (surrogates.n_samples * chunk_kl[0].numel())
 
                 finite = np.isfinite([reward_after, cost_after, kl]).all()
                 kl_ok = kl <= direction.kl_bound
