@@ -40,7 +40,7 @@ def default_threads(workers: int = 1) -> int:
     return max(1, available_cores() // max(1, workers) // 2)
 
 
-def configure_torch(threads: int | None = None, workers: int = 1, device: str = "cpu") -> int:
+def configure_torch(threads: int | None = None, workers: int = 1) -> int:
     """Prepare OpenMP, then set torch's intra-op threads: ``threads``, else ``$OMP_NUM_THREADS``, else
     :func:`default_threads`. Returns the thread count set."""
     prepare_openmp()

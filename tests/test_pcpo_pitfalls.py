@@ -13,6 +13,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 import sb3_polco.algos.pcpo.pcpo as pcpo_module
 from sb3_polco.algos import PCPO
+from sb3_polco.algos.common.buffers import index_observations
 from sb3_polco.algos.common.projection import PCPOStep
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
 
@@ -101,7 +102,7 @@ def test_the_line_search_rejects_a_cost_increase_when_infeasible(monkeypatch):
     actions = data.actions.long().flatten()
     chunks = pcpo_module._chunks(len(actions))
     with th.no_grad():
-        old = [model.policy.get_distribution(pcpo_module._take(data.observations, c)) for c in chunks]
+        old = [model.policy.get_distribution(index_observations(data.observations, c)) for c in chunks]
     lengths = [episode.length for episode in model._ep_cost_tracker.rollout_episodes]
     centred = data.cost_advantages - data.cost_advantages.mean()
     surrogates = pcpo_module._Surrogates(data, actions, data.advantages, centred, float(np.mean(lengths)), chunks)

@@ -15,6 +15,19 @@ from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 from stable_baselines3.common.type_aliases import TensorDict
 from stable_baselines3.common.vec_env import VecNormalize
 
+#: States per pass when the policy or the critic runs over a whole batch (the policy step's gradients and line
+#: search, the values of a finished rollout): large enough to amortise the per-call cost, small enough for the
+#: activations to stay in the CPU caches. A forward + backward pass over 10,000 states of the POLCO network took 1.5x
+#: as long in one piece as in these chunks (benchmarks/bench_update.py).
+CHUNK_SIZE = 2048
+
+
+def index_observations(observations, index):
+    """``observations[index]`` for an array/tensor or for each entry of a dict of them (Dict observation spaces)."""
+    if isinstance(observations, dict):
+        return {key: obs[index] for key, obs in observations.items()}
+    return observations[index]
+
 
 class CostRolloutBufferSamples(NamedTuple):
     """SB3's ``RolloutBufferSamples`` (same first six fields, so TRPO code can use it) plus the cost fields."""

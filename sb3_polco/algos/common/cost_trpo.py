@@ -18,7 +18,13 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_polco.algos.common.buffers import CostBufferMixin, CostRolloutBuffer, DictCostRolloutBuffer
+from sb3_polco.algos.common.buffers import (
+    CHUNK_SIZE,
+    CostBufferMixin,
+    CostRolloutBuffer,
+    DictCostRolloutBuffer,
+    index_observations,
+)
 from sb3_polco.algos.common.costs import (
     EpisodeCostTracker,
     check_finite,
@@ -28,10 +34,6 @@ from sb3_polco.algos.common.costs import (
 )
 from sb3_polco.algos.common.polco_support import PolcoSupportMixin
 from sb3_polco.algos.common.policies import policy_aliases
-
-#: States per critic pass when the values of a finished rollout are computed (large enough to amortise the per-call
-#: cost, small enough for the activations to stay in the CPU caches).
-VALUE_CHUNK_SIZE = 2048
 
 
 class CostTRPO(PolcoSupportMixin, TRPO):
@@ -356,22 +358,20 @@ class CostTRPO(PolcoSupportMixin, TRPO):
 
     def _fill_values(self, rollout_buffer: RolloutBuffer) -> None:
         """Set the buffer's ``values`` and ``cost_values`` (n_steps, n_envs) from the critic, over all its states."""
+        shape = rollout_buffer.values.shape
+        n_states = shape[0] * shape[1]
         observations = rollout_buffer.observations
         if isinstance(observations, dict):
-            flat = {key: obs.reshape(-1, *obs.shape[2:]) for key, obs in observations.items()}
-            n_states = len(next(iter(flat.values())))
+            flat = {key: obs.reshape(n_states, *obs.shape[2:]) for key, obs in observations.items()}
         else:
-            flat = observations.reshape(-1, *observations.shape[2:])
-            n_states = len(flat)
+            flat = observations.reshape(n_states, *observations.shape[2:])
         values, cost_values = [], []
         with th.no_grad():
-            for start in range(0, n_states, VALUE_CHUNK_SIZE):
-                chunk = slice(start, start + VALUE_CHUNK_SIZE)
-                part = {key: obs[chunk] for key, obs in flat.items()} if isinstance(flat, dict) else flat[chunk]
+            for start in range(0, n_states, CHUNK_SIZE):
+                part = index_observations(flat, slice(start, start + CHUNK_SIZE))
                 value, cost_value = self.policy.predict_values_and_costs(obs_as_tensor(part, self.device))
                 values.append(value.flatten().cpu().numpy())
                 cost_values.append(cost_value.flatten().cpu().numpy())
-        shape = rollout_buffer.values.shape
         rollout_buffer.values[:] = np.concatenate(values).reshape(shape)
         rollout_buffer.cost_values[:] = np.concatenate(cost_values).reshape(shape)  # type: ignore[attr-defined]
 

@@ -19,7 +19,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_polco.algos.common.buffers import CostRolloutBufferSamples
+from sb3_polco.algos.common.buffers import CHUNK_SIZE, CostRolloutBufferSamples, index_observations
 from sb3_polco.algos.common.cost_trpo import CostTRPO
 from sb3_polco.algos.common.costs import NonFiniteError
 from sb3_polco.algos.common.fisher import categorical_fisher_product, has_closed_form
@@ -33,27 +33,17 @@ CONSTRAINTS = ("mean", "excess")
 
 def _every(observations: th.Tensor | dict[str, th.Tensor], k: int) -> th.Tensor | dict[str, th.Tensor]:
     """Every k-th sample of a batch of (Dict) observations."""
-    if k <= 1:
-        return observations
-    if isinstance(observations, dict):
-        return {key: obs[::k] for key, obs in observations.items()}
-    return observations[::k]
+    return observations if k <= 1 else index_observations(observations, slice(None, None, k))
 
 
-#: Passes of the policy step over the whole batch (gradients, line search) go in chunks of this many states. The
-#: sums are the same; on the CPU a pass over 10,000 states of the POLCO network took 1.5-2.5x as long as the same
-#: pass in chunks of 1,000-2,000, whose activations stay in the caches (docs/BENCHMARKS.md).
-POLICY_CHUNK_SIZE = 2048
+#: Passes of the policy step over the whole batch (gradients, line search) go in chunks of this many states; the
+#: sums are the same (see CHUNK_SIZE).
+POLICY_CHUNK_SIZE = CHUNK_SIZE
 
 
 def _chunks(n_samples: int, size: int = POLICY_CHUNK_SIZE) -> list[slice]:
     return [slice(start, min(start + size, n_samples)) for start in range(0, n_samples, size)]
 
-
-def _take(observations: th.Tensor | dict[str, th.Tensor], chunk: slice) -> th.Tensor | dict[str, th.Tensor]:
-    if isinstance(observations, dict):
-        return {key: obs[chunk] for key, obs in observations.items()}
-    return observations[chunk]
 
 
 def _flat(grads: Sequence[th.Tensor | None], params: Sequence[nn.Parameter]) -> th.Tensor:
@@ -80,7 +70,7 @@ class _Surrogates(NamedTuple):
         return len(self.actions)
 
     def at(self, policy: ActorCriticPolicy, chunk: slice, with_distribution: bool = False):
-        distribution = policy.get_distribution(_take(self.data.observations, chunk))
+        distribution = policy.get_distribution(index_observations(self.data.observations, chunk))
         ratio = th.exp(distribution.log_prob(self.actions[chunk]) - self.data.old_log_prob[chunk])
         reward = (self.advantages[chunk] * ratio).sum() / self.n_samples
         cost = self.episode_length * (self.cost_advantages[chunk] * ratio).sum() / self.n_samples
@@ -311,7 +301,7 @@ class PCPO(CostTRPO):
         chunks = _chunks(len(actions))
         with th.no_grad():
             # As TRPO: a shallow copy keeps the old distribution's parameters (no graph) for the KL.
-            old_distributions = [copy.copy(self.policy.get_distribution(_take(data.observations, chunk)))
+            old_distributions = [copy.copy(self.policy.get_distribution(index_observations(data.observations, chunk)))
                                  for chunk in chunks]
 
         advantages = data.advantages
