@@ -146,7 +146,7 @@ class SequentialMaskModule(MaskModule):
     ``memory_inputs`` picks the memory:
 
     * ``"cells"`` (the first measured model): the LSTM described above.
-    * ``"latch"`` (``default_config("sequential")`` in sessions 3-4): M̂_C = P(cell is the avoided entity |
+    * ``"latch"`` (an earlier ``default_config("sequential")``): M̂_C = P(cell is the avoided entity |
       cell type, text) * P(active), with P(active) from an explicit latch instead of the LSTM: per step a
       small MLP of the own cell's type (one-hot) and the memory's own text vector (appended to the tiled one
       by :meth:`encode_text`) gives the probability that the agent stands on the trigger; the
@@ -155,7 +155,7 @@ class SequentialMaskModule(MaskModule):
       into P(active). Pre-training supervises P(active) with the env's flag (:meth:`forward` with
       ``return_active=True``). At the default budget it beat ``"cells"`` on every validation figure
       (docs/INTERPRETER.md).
-    * ``"visited"`` (the default since session 5): the latch with the trigger counted once per object *type*
+    * ``"visited"`` (the default): the latch with the trigger counted once per object *type*
       instead of once per step. The memory is the set of types the agent has stood on this episode (one bit
       per type, kept in ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``), and P(not yet triggered) = prod over the
       visited types e of (1 - P(e triggers | text)), with one linear read-out of the memory's text vector per

@@ -55,7 +55,7 @@ class InterpreterConfig:
     :param memory_dim: sequential only: size of the memory LSTM
     :param summary_dim: sequential only: size of the per-step LSTM input
     :param memory_inputs: sequential only: "visited" (:func:`default_config`'s: entity mask times P(active), the
-        trigger read from the text once per object type stood on), "latch" (the session-3 default: the same,
+        trigger read from the text once per object type stood on), "latch" (the earlier default: the same,
         with the trigger judged afresh at every step) or "cells" (the LSTM memory of the first measured model), see
         :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`; files saved without this field
         load as "cells"
@@ -124,14 +124,14 @@ def default_config(kind: str) -> InterpreterConfig:
     """
     check_kind(kind)
     if kind == "relational":
-        # Leaky ReLU since session 6: with ReLU, one seed in three ended with its first 3x3 layer dead on every
+        # Leaky ReLU: with ReLU, one seed in three ended with its first 3x3 layer dead on every
         # input and learnt nothing (validation acc 0.70); leaky, all three seeds reach 0.963-0.965
         # (docs/INTERPRETER.md, "Relational ensembles").
         return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3],
                                  conv_activation="leaky_relu")
     if kind == "sequential":
-        # On the validation part at the default budget the latch beat the LSTM memory (session 3), and the
-        # "visited" memory beat the latch (session 5: acc 0.985 -> 0.994; docs/INTERPRETER.md).
+        # On the validation part at the default budget the latch beat the LSTM memory, and the
+        # "visited" memory beat the latch (acc 0.985 -> 0.994; docs/INTERPRETER.md).
         return InterpreterConfig(kind, memory_inputs="visited")
     return InterpreterConfig(kind)
 
