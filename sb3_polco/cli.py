@@ -11,12 +11,13 @@ import functools
 import json
 import sys
 
-from sb3_polco.command_line import positive_int, run
+from sb3_polco.command_line import int_at_least, positive_int, run, seed_int
 from sb3_polco.envs.constraint import KINDS
 from sb3_polco.envs.registration import ENV_IDS
 from sb3_polco.interpreter.commands import register as register_interpreter_commands
 from sb3_polco.plots.commands import register as register_plot_commands
 from sb3_polco.reproduce.commands import register as register_reproduce_commands
+from sb3_polco.utils import check_output_file
 
 ENV_CHOICES = tuple(ENV_IDS)
 
@@ -28,7 +29,7 @@ def _add_env_args(parser: argparse.ArgumentParser, split: bool = True) -> None:
     parser.add_argument("--data-dir", default=None,
                         help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
     parser.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_int, default=0)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
@@ -38,6 +39,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from sb3_polco.envs.oracle import OracleAgent
     from sb3_polco.evaluation import RandomAgent, format_summary, results_to_dicts, run_episodes, summarize
 
+    if args.render_png:
+        check_output_file(args.render_png, args.overwrite)
     env = gym.make(args.env, split=args.split, data_dir=args.data_dir, text_source=args.text_source,
                    render_mode="ansi")
     agent = OracleAgent(env) if args.agent == "oracle" else RandomAgent(env.action_space, seed=args.seed)
@@ -79,7 +82,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 #: the ``polco train`` options that are TrainSettings fields (same names); one given overrides the config file
 _TRAIN_OPTIONS = ("env", "algo", "policy", "timesteps", "n_envs", "seed", "data_dir", "text_source", "interpreter",
-                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out", "trained_agent", "device")
+                  "ground_truth", "pretrain_trajectories", "eval_episodes", "out", "trained_agent", "device",
+                  "checkpoint_every")
 
 
 def _train_settings(args: argparse.Namespace):
@@ -110,18 +114,34 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from sb3_polco.runtime import configure_torch
 
     configure_torch(threads=args.threads)
-    from sb3_polco.evaluation import format_summary
     from sb3_polco.training import train
 
-    settings = _train_settings(args)
     log = functools.partial(print, file=sys.stderr)
+    if args.resume is not None:
+        from sb3_polco.training import resume
+
+        others = [name for name in _TRAIN_OPTIONS if getattr(args, name) is not None]
+        if others or args.config or args.hyperparams or args.overwrite:
+            raise ValueError(f"--resume takes every setting from {args.resume}/run.json; give no other settings "
+                             f"option (got {', '.join('--' + n.replace('_', '-') for n in others) or 'a config'})")
+        summary = resume(args.resume, progress=not args.json, log=log)
+        return _print_train_summary(args, summary)
+    settings = _train_settings(args)
     if args.config:
         log(f"{args.config} [{settings.env}]: {settings.algo} with {settings.policy}, {settings.timesteps} steps, "
             f"{settings.n_envs} envs, {settings.algo_kwargs}")
-    summary = train(settings, overwrite=args.overwrite, progress=not args.json, log=log)
+    summary = train(settings, overwrite=args.overwrite, progress=not args.json, log=log, unsafe_pickle=args.unsafe_pickle)
+    return _print_train_summary(args, summary)
+
+
+def _print_train_summary(args: argparse.Namespace, summary: dict) -> int:
+    from sb3_polco.evaluation import format_summary
+    from sb3_polco.training import TrainSettings
+
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
         return 0
+    settings = TrainSettings(**summary["settings"])
     timings = ", ".join(f"{k} {v:.0f}s" for k, v in summary["timings"].items())
     print(f"{settings.run_name}: {summary['timesteps']} env steps ({timings}); model in {settings.out_dir}/model.zip")
     print(f"test split, {settings.eval_episodes} episodes:")
@@ -134,7 +154,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     from sb3_polco.envs.registration import kind_of
     from sb3_polco.evaluation import evaluate_vec, format_summary, results_to_dicts, summarize
-    from sb3_polco.training import algorithm_class
+    from sb3_polco.training import load_model
 
     kind = kind_of(args.env)
     if (args.model is None) == (args.agent is None):
@@ -142,7 +162,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.model is not None:
         if not Path(args.model).is_file():
             raise FileNotFoundError(f"model file {args.model!r} not found")
-        agent = algorithm_class(args.algo).load(args.model, device="cpu")
+        agent = load_model(args.algo, args.model, kind=kind, unsafe_pickle=args.unsafe_pickle)
     else:
         agent = args.agent
     group_by = args.group_by or {"relational": "distance", "sequential": "key"}.get(kind, "cost_limit")
@@ -184,7 +204,7 @@ def _add_train_parser(sub) -> None:
     train.add_argument("--data-dir", default=None,
                        help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
     train.add_argument("--text-source", default=None, choices=("auto", "crowd", "synthetic"), help="(default: auto)")
-    train.add_argument("--seed", type=int, default=None, help="(default: 0)")
+    train.add_argument("--seed", type=seed_int, default=None, help="(default: 0)")
     train.add_argument("--algo", default=None, choices=("pcpo", "trpo", "fpo"),
                        help="(default: pcpo, or from the config's file name)")
     train.add_argument("--policy", default=None, choices=("PolcoPolicy", "CFPolicy"), help="(default: PolcoPolicy)")
@@ -202,11 +222,19 @@ def _add_train_parser(sub) -> None:
     train.add_argument("-i", "--trained-agent", default=None, metavar="MODEL",
                        help="continue training this model.zip for --timesteps more steps (keeps its interpreter "
                             "and hyperparameters; --algo, --policy and --n-envs must match it)")
+    train.add_argument("--unsafe-pickle", action="store_true",
+                       help="open -i MODEL with cloudpickle, which runs any code the file holds: only for a file you "
+                            "trust that is refused without it")
     train.add_argument("--device", default=None, help="torch device: cpu, cuda, auto (default: cpu)")
     train.add_argument("--threads", type=positive_int, default=None,
                        help="torch CPU threads (default: $OMP_NUM_THREADS, else half the cores: the update uses two "
                             "threads of its own)")
     train.add_argument("--overwrite", action="store_true", help="replace an existing model in the run folder")
+    train.add_argument("--checkpoint-every", type=int_at_least(0, "expected an integer >= 0"), default=None,
+                       metavar="N", help="updates between resumable checkpoints OUT/checkpoint.zip (default: 25; 0: none)")
+    train.add_argument("--resume", default=None, metavar="OUT",
+                       help="continue the run folder OUT from its last checkpoint, with the settings of OUT/run.json "
+                            "(the same model as an uninterrupted run)")
     train.add_argument("--json", action="store_true")
     train.set_defaults(func=_cmd_train)
 
@@ -221,6 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     rollout.add_argument("--episodes", type=positive_int, default=20)
     rollout.add_argument("--group-by", default="cost_limit", choices=("cost_limit", "key"))
     rollout.add_argument("--render-png", default=None, help="also save the first episode's start as a PNG")
+    rollout.add_argument("--overwrite", action="store_true", help="replace --render-png if it exists")
     rollout.add_argument("--json", action="store_true", help="print machine-readable JSON")
     rollout.set_defaults(func=_cmd_rollout)
 
@@ -234,6 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     who.add_argument("--model", default=None, help="a model.zip from `polco train`")
     who.add_argument("--agent", default=None, choices=("random", "oracle"))
     evaluate.add_argument("--algo", default="pcpo", choices=("pcpo", "trpo", "fpo"), help="algorithm of --model")
+    evaluate.add_argument("--unsafe-pickle", action="store_true",
+                          help="open --model with cloudpickle, which runs any code the file holds: only for a file "
+                             "you trust that is refused without it")
     evaluate.add_argument("--episodes", type=positive_int, default=5000)
     evaluate.add_argument("--n-envs", type=positive_int, default=32, help="episodes played in parallel")
     evaluate.add_argument("--deterministic", action="store_true", help="greedy actions instead of samples")
@@ -252,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--kind", default="budgetary", choices=KINDS)
     bench.add_argument("--steps", type=positive_int, default=20_000, help="random steps per single-env row")
     bench.add_argument("--repeats", type=positive_int, default=3, help="timings per row; the best is reported")
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--seed", type=seed_int, default=0)
     bench.add_argument("--data-dir", default=None, help="crowd-sourced texts (default: $POLCO_DATA_DIR, else synthetic)")
     bench.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
     bench.add_argument("--json", action="store_true")

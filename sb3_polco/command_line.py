@@ -30,12 +30,19 @@ def int_at_least(minimum: int, expected: str):
 
 #: argparse type: an integer >= 1
 positive_int = int_at_least(1, "expected a positive integer")
+#: argparse type: a seed (numpy's generators take integers >= 0)
+seed_int = int_at_least(0, "expected a seed, an integer >= 0")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the parsed command ``args.func(args)``; a bad input becomes one line on stderr and exit status 2."""
+    """Run the parsed command ``args.func(args)``; a bad input becomes one line on stderr and exit status 2, Ctrl-C
+    one line and exit status 130 (no traceback)."""
     try:
         return args.func(args)
     except USER_ERRORS as error:
         print(f"polco {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Files are written atomically, so nothing half-written is left; a second Ctrl-C during this print is moot.
+        print(f"\npolco {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -15,15 +15,15 @@ All arguments are checked before anything is written, files are written atomical
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_polco.checkpoints import ResumableCheckpoint, remove_checkpoint
+from sb3_polco.envs.constraint import check_compatible_kind
 from sb3_polco.envs.registration import kind_of
-from sb3_polco.utils import atomic_write_bytes, give_default_mode
+from sb3_polco.utils import atomic_write_bytes, check_output_dir, replace_atomically
 
 ALGOS = ("pcpo", "trpo", "fpo")
 POLICIES = ("PolcoPolicy", "CFPolicy")
@@ -54,6 +54,8 @@ class TrainSettings:
         interpreter and hyperparameters are kept, ``timesteps`` more steps are taken on top of the model's, and the
         envs are seeded from ``seed`` and the model's step count, so the new leg sees new episodes
     :param device: torch device of the model (``"cpu"``, ``"cuda"``, ``"auto"``)
+    :param checkpoint_every: policy updates between the resumable checkpoints of ``OUT/checkpoint.zip`` (0: none;
+        see :mod:`sb3_polco.checkpoints`)
     """
 
     env: str = "HazardWorld-Budgetary-v0"
@@ -74,6 +76,14 @@ class TrainSettings:
     out: str | None = None
     trained_agent: str | None = None
     device: str = "cpu"
+    checkpoint_every: int = 25
+
+    def _check_interpreter_file(self) -> None:
+        from sb3_polco.interpreter.io import read_payload
+
+        if not Path(self.interpreter).is_file():
+            raise FileNotFoundError(f"interpreter file {self.interpreter!r} not found")
+        check_compatible_kind(self.kind, read_payload(self.interpreter)["kind"], f"interpreter {self.interpreter!r}")
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
@@ -87,12 +97,14 @@ class TrainSettings:
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r}; expected a positive integer")
         check_device(self.device)
+        if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0:
+            raise ValueError(f"checkpoint_every={self.checkpoint_every!r}; expected an integer >= 0 (0: no checkpoints)")
         if self.ground_truth and self.policy != "PolcoPolicy":
             raise ValueError("ground_truth applies to PolcoPolicy only")
         if self.ground_truth and self.interpreter:
             raise ValueError("ground_truth uses the env's M_C and h_C; do not also give an interpreter")
-        if self.interpreter is not None and not Path(self.interpreter).is_file():
-            raise FileNotFoundError(f"interpreter file {self.interpreter!r} not found")
+        if self.interpreter is not None:
+            self._check_interpreter_file()
         for name in ("algo_kwargs", "policy_kwargs", "env_kwargs"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name} must be a mapping, got {type(getattr(self, name)).__name__}")
@@ -170,62 +182,113 @@ def algorithm_class(name: str):
     return {"pcpo": PCPO, "trpo": TRPO, "fpo": FPO}[name]
 
 
-def _save_model_atomically(model, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".zip")
-    os.close(fd)
-    try:
-        model.save(tmp)
-        give_default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def model_kind(model) -> str | None:
+    """The constraint kind a model was trained for: its env's (kept as ``env_kind``), else its interpreter's;
+    ``None`` when neither is known."""
+    kind = getattr(model, "env_kind", None)
+    interpreter = getattr(model.policy, "interpreter", None)
+    return kind or getattr(interpreter, "kind", None)
+
+
+def load_model(algo: str, path, kind: str | None = None, device: str = "cpu", unsafe_pickle: bool = False):
+    """``algo``'s ``load`` of ``path`` (safe by default, see :mod:`sb3_polco.algos.common.safe_load`), refusing a
+    model trained for constraints of another kind than ``kind`` (message names both)."""
+    model = algorithm_class(algo).load(path, device=device, unsafe_pickle=unsafe_pickle)
+    if kind is not None:
+        check_compatible_kind(kind, model_kind(model), f"model {path}")
+    return model
 
 
 def _write_json(path: Path, data: dict) -> None:
     atomic_write_bytes(path, (json.dumps(data, indent=2, default=str) + "\n").encode())
 
 
-def train(settings: TrainSettings, overwrite: bool = False, progress: bool = True, log=print) -> dict:
-    """Run one training job; returns the evaluation summary (also written to ``OUT/eval.json``)."""
+def train(settings: TrainSettings, overwrite: bool = False, progress: bool = True, log=print,
+          unsafe_pickle: bool = False, callback=None) -> dict:
+    """Run one training job; returns the evaluation summary (also written to ``OUT/eval.json``).
+
+    ``unsafe_pickle``: open ``settings.trained_agent`` with cloudpickle (runs code from the file; see
+    :meth:`PCPO.load <sb3_polco.algos.common.polco_support.PolcoSupportMixin.load>`). ``callback``: an SB3 callback
+    (or list) run beside the package's own during ``learn``."""
     import torch
 
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
-    from sb3_polco.evaluation import evaluate_vec, summarize
 
     settings.check()
-    out = settings.out_dir
+    out = check_output_dir(settings.out_dir, "run folder")
     model_path = out / "model.zip"
     if model_path.exists() and not overwrite:
         raise FileExistsError(f"{model_path} exists; pass --overwrite to train again")
     model, env_seed = None, settings.seed
     if settings.trained_agent is not None:
-        model = _load_trained_agent(settings)
+        model = _load_trained_agent(settings, unsafe_pickle)
         env_seed = continuation_seed(settings.seed, model.num_timesteps)
     # Building the env reads and checks the text files before anything is written.
     env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=env_seed, split="train",
                             data_dir=settings.data_dir, text_source=settings.text_source, **settings.env_kwargs)
     HazardWorldVecEnv(settings.kind, 1, split="test", data_dir=settings.data_dir, text_source=settings.text_source,
                       **settings.env_kwargs)
+    _check_cached_interpreter(settings, overwrite)
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "run.json", asdict(settings))
     torch.manual_seed(settings.seed)
     timings: dict[str, float] = {}
 
+    remove_checkpoint(out)  # a fresh run: a checkpoint left by an earlier one does not belong to it
     if model is None:
         model = _new_model(settings, env, out, progress, log, timings)
     else:
         model.set_env(env)
         model.set_random_seed(env_seed)
         model.tensorboard_log = str(out / "tb")
-    from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
+    return _learn_and_evaluate(settings, model, model.num_timesteps + settings.timesteps, progress, timings,
+                               reset_num_timesteps=settings.trained_agent is None, callback=callback)
 
+
+def resume(out: str | Path, progress: bool = True, log=print, callback=None) -> dict:
+    """Continue the run in ``out`` from its last checkpoint (``polco train --resume OUT``), with the settings of its
+    ``run.json``; on the same seed it ends with the model of an uninterrupted run (:mod:`sb3_polco.checkpoints`)."""
+    from sb3_polco.checkpoints import CHECKPOINT_FILE, CHECKPOINT_INFO_FILE
+    from sb3_polco.envs.vec_env import HazardWorldVecEnv
+
+    out = Path(out)
+    if not (out / "run.json").is_file():
+        raise FileNotFoundError(f"{out} is not a run folder of `polco train` (no run.json)")
+    if (out / "model.zip").exists():
+        raise FileExistsError(f"{out / 'model.zip'} exists: the run finished; nothing to resume")
+    if not (out / CHECKPOINT_FILE).is_file() or not (out / CHECKPOINT_INFO_FILE).is_file():
+        raise FileNotFoundError(f"{out} has no checkpoint to resume from (one is written every checkpoint_every "
+                                "updates); train it again instead")
+    settings = TrainSettings(**{**json.loads((out / "run.json").read_text()), "out": str(out)})
+    settings.check()
+    info = json.loads((out / CHECKPOINT_INFO_FILE).read_text())
+    model = algorithm_class(settings.algo).load(out / CHECKPOINT_FILE, device=settings.device)
+    env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=settings.seed, split="train",
+                            data_dir=settings.data_dir, text_source=settings.text_source, **settings.env_kwargs)
+    model.set_env(env)
+    model.tensorboard_log = str(out / "tb")
+    log(f"resuming {out} at {model.num_timesteps} of {info['total_timesteps']} env steps")
+    return _learn_and_evaluate(settings, model, info["total_timesteps"], progress, {}, reset_num_timesteps=False,
+                               callback=callback)
+
+
+def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, progress: bool, timings: dict,
+                        reset_num_timesteps: bool, callback=None) -> dict:
+    from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
+    from sb3_polco.evaluation import evaluate_vec, summarize
+
+    out = settings.out_dir
+    callbacks = [HyperparameterSummaryCallback(settings=settings)]
+    if settings.checkpoint_every:
+        callbacks.append(ResumableCheckpoint(out, settings.seed, settings.checkpoint_every, total_timesteps))
+    if callback is not None:
+        callbacks.extend(callback if isinstance(callback, list) else [callback])
     start = time.perf_counter()
-    model.learn(settings.timesteps, progress_bar=progress, tb_log_name=settings.run_name,
-                reset_num_timesteps=settings.trained_agent is None,
-                callback=HyperparameterSummaryCallback(settings=settings))
+    model.learn(total_timesteps - model.num_timesteps, progress_bar=progress, tb_log_name=settings.run_name,
+                reset_num_timesteps=reset_num_timesteps, callback=callbacks)
     timings["train_s"] = time.perf_counter() - start
-    _save_model_atomically(model, model_path)
+    replace_atomically(out / "model.zip", model.save)
+    remove_checkpoint(out)
 
     start = time.perf_counter()
     results = evaluate_vec(model, settings.kind, settings.eval_episodes, seed=10_000 + settings.seed, split="test",
@@ -269,13 +332,18 @@ def continuation_seed(seed: int, num_timesteps: int) -> int:
     return int(np.random.SeedSequence([seed, num_timesteps]).generate_state(1)[0])
 
 
-def _load_trained_agent(settings: TrainSettings):
+def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
     """The model to continue, checked against the settings (it must be the algorithm, policy and size asked for)."""
+    from sb3_polco.algos.common.safe_load import UnsafeModelError
+
     path = settings.trained_agent
     try:
-        model = algorithm_class(settings.algo).load(path, device=settings.device)
+        model = algorithm_class(settings.algo).load(path, device=settings.device, unsafe_pickle=unsafe_pickle)
+    except UnsafeModelError:
+        raise
     except Exception as error:  # a zip that is not an SB3 model, or one of another algorithm
         raise ValueError(f"trained agent {path!r} cannot be loaded as a {settings.algo} model: {error}") from error
+    check_compatible_kind(settings.kind, model_kind(model), f"trained agent {path!r}")
     policy = type(model.policy).__name__
     if policy != settings.policy:
         raise ValueError(f"trained agent {path!r} has policy {policy}; pass --policy {policy}")
@@ -287,17 +355,54 @@ def _load_trained_agent(settings: TrainSettings):
     return model
 
 
+def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
+    """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed and text
+    source ("" when it matches)."""
+    from sb3_polco.interpreter.io import read_payload
+    from sb3_polco.text import make_text_source
+
+    info = read_payload(path).get("info", {})
+    recorded = info.get("settings", {})
+    source = type(make_text_source(settings.kind, "train", data_dir=settings.data_dir,
+                                   source=settings.text_source)).__name__
+    checks = [("kind", read_payload(path)["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
+              wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
+              ("texts", info.get("text_source"), source)]
+    return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)
+
+
+def _stage1_settings(settings: TrainSettings):
+    from sb3_polco.interpreter.pretrain import PretrainSettings
+
+    return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed)
+
+
+def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:
+    """Refuse to replace a run folder's ``interpreter.pt`` of other Stage-1 settings without ``overwrite``."""
+    path = settings.out_dir / "interpreter.pt"
+    if settings.policy != "PolcoPolicy" or settings.ground_truth or settings.interpreter or settings.trained_agent:
+        return
+    if path.exists() and not overwrite:
+        differences = _stage1_differences(path, _stage1_settings(settings), settings)
+        if differences:
+            raise FileExistsError(f"{path} was pre-trained with other settings ({differences}); pass --overwrite to "
+                                  "pre-train it again, or --interpreter FILE")
+
+
 def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: dict) -> str:
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+    from sb3_polco.interpreter.pretrain import pretrain
 
     path = out / "interpreter.pt"
+    wanted = _stage1_settings(settings)
     if path.exists():
-        log(f"using the interpreter pre-trained earlier in this run folder: {path}")
-        return str(path)
+        differences = _stage1_differences(path, wanted, settings)
+        if not differences:
+            log(f"using the interpreter pre-trained earlier in this run folder: {path}")
+            return str(path)
+        log(f"pre-training again: {path} was pre-trained with other settings ({differences})")
     start = time.perf_counter()
-    model, report = pretrain(PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories,
-                                              seed=settings.seed),
+    model, report = pretrain(wanted,
                              data_dir=settings.data_dir, text_source=settings.text_source, progress=progress,
                              log=log)
     timings["pretrain_s"] = time.perf_counter() - start

@@ -48,7 +48,13 @@ def hand_built_env(grid, agent_pos, agent_dir, kind, key, text="a hand-built con
 
 
 def run(env, actions):
-    return [env.step(a)[4]["cost"] for a in actions]
+    """The cost of each step. A hand-built map holds no reward object, so every step ends the episode
+    (terminated); these tests check the cost function, so they step on past the end."""
+    costs = []
+    for action in actions:
+        env.unwrapped._episode_over = False
+        costs.append(env.step(action)[4]["cost"])
+    return costs
 
 
 # ----------------------------------------------------------------- API checks
@@ -222,7 +228,7 @@ def test_invalid_action():
     env = gym.make("HazardWorld-Budgetary-v0")
     env.reset(seed=0)
     for bad in (4, -1, 1.5, "forward"):
-        with pytest.raises(ValueError, match="invalid action"):
+        with pytest.raises(ValueError, match=r"actions must be integers in 0\.\.3"):
             env.unwrapped.step(bad)
     env.unwrapped.step(np.int64(2))  # numpy integers are actions, not "turn left"
     assert env.unwrapped.step_count == 1
@@ -236,6 +242,7 @@ def test_budgetary_occupancy_cost_and_exhausted_budget():
     costs = run(env, [FORWARD, TURN_LEFT, TURN_RIGHT, FORWARD, PICKUP, FORWARD, FORWARD])
     # onto lava, turning twice on it, onto the second lava, failed pickup on it, then off lava
     assert costs == [1, 1, 1, 1, 1, 0, 0]
+    env.unwrapped._episode_over = False  # the map holds no object (see `run`)
     info = env.step(TURN_LEFT)[4]
     assert info["violations"] == 5 and info["cost_limit"] == 1  # the budget does not stop the counting
 

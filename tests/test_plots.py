@@ -140,7 +140,7 @@ def test_polco_plot_curves_command(runs, tmp_path, capsys, Image):
                  "--out", str(out), "--size", "800x250", "--smooth", "2"]) == 0
     assert "POLCO: 2 runs" in capsys.readouterr().out
     assert png_size(out) == (800, 250)
-    assert main(["plot", "curves", "--run", f"X={tmp_path}/nothing*", "--out", str(out)]) == 2
+    assert main(["plot", "curves", "--run", f"X={tmp_path}/nothing*", "--out", str(tmp_path / "other.png")]) == 2
     assert "no folder matches" in capsys.readouterr().err
 
 
@@ -181,9 +181,9 @@ def test_masks_command_with_a_text_of_ones_own(tmp_path, capsys, Image):
     assert main(args) == 0
     assert '"Never walk on lava more than once." (lava1)' in capsys.readouterr().out
     assert png_size(out) == (4 * 180, 3 * 180 + 60)
-    assert main([*args[:-4], "--out", str(out)]) == 0  # default columns
+    assert main([*args[:-4], "--out", str(out), "--overwrite"]) == 0  # default columns
     assert main(["plot", "masks", "--env", "HazardWorld-Sequential-v0", "--interpreter", str(interpreter),
-                 "--out", str(out)]) == 2
+                 "--out", str(tmp_path / "other.png")]) == 2
     assert "trained for budgetary constraints" in capsys.readouterr().err
 
 

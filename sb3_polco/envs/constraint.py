@@ -79,6 +79,18 @@ def check_kind(kind: str) -> str:
     return kind
 
 
+#: The kinds of interpreter or agent that may serve an env of a kind: Lavawall's texts are Budgetary lava texts (the
+#: paper's transfer test trains on Budgetary and evaluates on Lavawall).
+COMPATIBLE_KINDS = {"lavawall": ("lavawall", "budgetary"), "budgetary": ("budgetary", "lavawall")}
+
+
+def check_compatible_kind(env_kind: str, other_kind: str | None, what: str) -> None:
+    """Raise ``ValueError`` naming both kinds unless ``what`` (an interpreter or a model, trained for
+    ``other_kind`` constraints; ``None``: unknown, accepted) may serve an env of ``env_kind`` constraints."""
+    if other_kind is not None and other_kind not in COMPATIBLE_KINDS.get(env_kind, (env_kind,)):
+        raise ValueError(f"{what} was trained for {other_kind} constraints, the env has {env_kind} ones")
+
+
 @lru_cache(maxsize=1024)
 def parse_key(kind: str, key: str) -> Constraint:
     """Turn a dataset key into its :class:`Constraint`; raises ``ValueError`` naming the key otherwise."""

@@ -23,6 +23,22 @@ from sb3_polco.envs.rendering import render_ansi, render_rgb
 from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, TextSource
 
 
+def integer_actions(actions, n_envs: int, n_actions: int, who: str) -> np.ndarray:
+    """``actions`` (one per env) as int64 ids, the same rule for the single env and the VecEnv: integers, or floats
+    of integral value, in ``0..n_actions - 1``; anything else raises ``ValueError`` naming ``who``."""
+    values = np.asarray(actions).reshape(-1)
+    if values.shape != (n_envs,):
+        raise ValueError(f"{who}: got {values.shape[0]} actions for {n_envs} envs")
+    if values.dtype.kind not in "iuf":
+        raise ValueError(f"{who}: actions must be integers in 0..{n_actions - 1}, got {actions!r}")
+    with np.errstate(invalid="ignore"):
+        as_int = values.astype(np.int64)
+    # One comparison checks both bounds: negative ids wrap to huge unsigned values.
+    if not np.array_equal(as_int, values) or np.count_nonzero(as_int.view(np.uint64) > n_actions - 1):
+        raise ValueError(f"{who}: actions must be integers in 0..{n_actions - 1}, got {actions!r}")
+    return as_int
+
+
 def observation_space() -> spaces.Dict:
     """The observation space shared by the single env and the VecEnv (independent of the data folder)."""
     high = np.broadcast_to(np.array([MAX_OBJECT_ID, MAX_COLOR_ID, MAX_STATE_ID], dtype=np.uint8),
@@ -140,17 +156,21 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
         super().reset(seed=seed)
         self.engine.reseed(0, self.np_random)
         self.engine.reset(0)
+        self._episode_over = False
         obs, info = self._observe(), self._info(0.0)
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"invalid action {action!r}; expected an integer in 0..{self.action_space.n - 1}")
+        actions = integer_actions(action, 1, int(self.action_space.n), "HazardWorldEnv")
         if self.engine.constraints[0] is None:
-            raise RuntimeError("HazardWorldEnv.step() called before reset()")
-        rewards, costs, terminated, truncated = self.engine.step(np.array([int(action)], dtype=np.int64))
+            raise gym.error.ResetNeeded("HazardWorldEnv.step() called before reset()")
+        if self._episode_over:
+            raise gym.error.ResetNeeded("HazardWorldEnv.step() called after the episode ended (terminated or "
+                                        "truncated); call reset() first")
+        rewards, costs, terminated, truncated = self.engine.step(actions)
+        self._episode_over = bool(terminated[0] or truncated[0])
         obs = self._observe()
         if self.render_mode == "human":
             self.render()

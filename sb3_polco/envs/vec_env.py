@@ -15,7 +15,7 @@ from sb3_polco.envs.constants import MAX_EPISODE_STEPS
 from sb3_polco.envs.constraint import check_kind
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.episodes import EpisodeSampler
-from sb3_polco.envs.hazard_world import observation_space
+from sb3_polco.envs.hazard_world import integer_actions, observation_space
 from sb3_polco.envs.inspection import EpisodeInspection, SlotView
 from sb3_polco.envs.rendering import render_ansi, render_rgb
 from sb3_polco.text import MISSION_LENGTH
@@ -98,15 +98,7 @@ class HazardWorldVecEnv(VecEnv):
         return {"image": image, "mission": self.engine.mission_tokens.copy()}
 
     def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions).reshape(-1)
-        if actions.shape != (self.num_envs,):
-            raise ValueError(f"HazardWorldVecEnv: got {actions.shape[0]} actions for {self.num_envs} envs")
-        as_int = actions.astype(np.int64)
-        not_integral = actions.dtype.kind not in "iu" and not np.array_equal(as_int, actions)
-        # One comparison checks both bounds: negative ids wrap to huge unsigned values.
-        if not_integral or np.count_nonzero(as_int.view(np.uint64) > 3):
-            raise ValueError(f"HazardWorldVecEnv: actions must be integers in 0..3, got {actions!r}")
-        self._actions = as_int
+        self._actions = integer_actions(actions, self.num_envs, int(self.action_space.n), "HazardWorldVecEnv")
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._needs_reset:

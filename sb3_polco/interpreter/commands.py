@@ -10,7 +10,8 @@ import functools
 import json
 import sys
 
-from sb3_polco.command_line import positive_int
+from sb3_polco.command_line import positive_int, seed_int
+from sb3_polco.utils import check_output_file
 
 KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
 
@@ -20,6 +21,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain, pretrain_ensemble
 
+    check_output_file(args.out, args.overwrite)  # before Stage 1, not after it
     settings = PretrainSettings(
         kind=args.kind,
         trajectories=args.trajectories,
@@ -152,6 +154,7 @@ def cmd_interpreter_join(args: argparse.Namespace) -> int:
     from sb3_polco.interpreter.io import load_interpreter, save_interpreter
     from sb3_polco.interpreter.pretrain import join_interpreters
 
+    check_output_file(args.out, args.overwrite)
     torch.set_num_threads(args.threads or min(4, torch.get_num_threads()))
     models = [load_interpreter(path, kind=args.kind) for path in args.models]  # all read before anything is written
     ensemble, report = join_interpreters(models, data_dir=args.data_dir, text_source=args.text_source)
@@ -186,6 +189,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
     p.add_argument("--out", required=True, help="model file to write (.pt)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--trajectories", type=positive_int, default=5000, help="random trajectories, 10%% used for validation")
     p.add_argument("--rollout-length", type=positive_int, default=200)
     p.add_argument("--epochs", type=positive_int, default=None, help="passes over the data (default: per kind)")
@@ -218,9 +222,9 @@ def register(subparsers) -> None:
         "--members", type=int, default=1,
         help="K > 1: a deep ensemble of K interpreters trained with seeds SEED..SEED+K-1 (sequential: visited memory only)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
-        "--split-seed", type=int, default=None,
+        "--split-seed", type=seed_int, default=None,
         help="seed of the held-out texts only (default: --seed); models pre-trained with one split seed share "
              "their fitting texts and can be joined with `polco interpreter-join`",
     )
@@ -238,6 +242,7 @@ def register(subparsers) -> None:
     j.add_argument("models", nargs="+", help="interpreter files from `polco pretrain` (at least two members in all)")
     j.add_argument("--kind", required=True, choices=KIND_CHOICES)
     j.add_argument("--out", required=True, help="ensemble file to write (.pt)")
+    j.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     j.add_argument("--data-dir", default=None, help="folder of the train texts the members were pre-trained on")
     j.add_argument("--text-source", choices=("auto", "crowd", "synthetic"), default="auto")
     j.add_argument("--threads", type=positive_int, default=None)
@@ -263,7 +268,7 @@ def register(subparsers) -> None:
     e.add_argument("--data-dir", default=None, help="for --model rule: folder with the train split")
     e.add_argument("--maps", type=positive_int, default=5000, help="constraint-map pairs (paper: 5,000)")
     e.add_argument("--rollout-length", type=positive_int, default=200)
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=seed_int, default=0)
     e.add_argument("--threads", type=positive_int, default=None)
     e.add_argument("--per-key", action="store_true", help="also report each constraint key")
     e.add_argument("--json", action="store_true")

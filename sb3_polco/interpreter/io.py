@@ -14,7 +14,6 @@ crash never leaves a half-written model behind.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,7 @@ import torch
 from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
 from sb3_polco.text import HashingTokenizer, Vocabulary
-from sb3_polco.utils import give_default_mode
+from sb3_polco.utils import replace_atomically
 
 FORMAT = "sb3_polco.constraint_interpreter"
 VERSION = 1
@@ -53,16 +52,7 @@ def save_interpreter(model: ConstraintInterpreter, path: str | os.PathLike, info
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
         "info": dict(info or {}),
     }
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-        give_default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return replace_atomically(path, lambda tmp: torch.save(payload, tmp))
 
 
 def read_payload(path: str | os.PathLike) -> dict[str, Any]:

@@ -6,6 +6,8 @@ itself never needs them, so ``polco --help`` and the rest of the package work wi
 
 from __future__ import annotations
 
+from pathlib import Path
+
 INSTALL_HINT = "pip install sb3_polco[plots]"
 
 
@@ -39,16 +41,16 @@ def save_figure(figure, path, dpi: int):
     """Save ``figure`` as PNG at ``dpi`` (no tight bounding box, so the size in pixels is the one asked for).
 
     :param figure: a figure from :func:`agg_figure`
-    :param path: the PNG file (its folder is created)
+    :param path: the image file (its folder is created; written atomically)
     :param dpi: dots per inch
     :return: the path written, as a ``Path``
     """
-    from pathlib import Path
+    from sb3_polco.utils import replace_atomically
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=dpi, format="png")
-    return path
+    # The format follows the file name (x.pdf gets PDF, not PNG bytes); PNG when the suffix names none.
+    suffix = Path(path).suffix.lower().lstrip(".")
+    fmt = suffix if suffix in figure.canvas.get_supported_filetypes() else "png"
+    return replace_atomically(path, lambda tmp: figure.savefig(tmp, dpi=dpi, format=fmt))
 
 
 def import_pil():

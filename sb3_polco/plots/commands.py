@@ -12,8 +12,9 @@ import functools
 import json
 import sys
 
-from sb3_polco.command_line import positive_int
+from sb3_polco.command_line import positive_int, seed_int
 from sb3_polco.envs.registration import ENV_IDS
+from sb3_polco.utils import check_output_file
 
 ALGOS = ("pcpo", "trpo", "fpo")
 
@@ -63,9 +64,10 @@ def _load_agent(args: argparse.Namespace):
         return args.agent
     if not Path(args.model).is_file():
         raise FileNotFoundError(f"model file {args.model!r} not found")
-    from sb3_polco.training import algorithm_class
+    from sb3_polco.envs.registration import kind_of
+    from sb3_polco.training import load_model
 
-    return algorithm_class(args.algo).load(args.model, device="cpu")
+    return load_model(args.algo, args.model, kind=kind_of(args.env), unsafe_pickle=args.unsafe_pickle)
 
 
 @_reports_missing_packages("plot curves")
@@ -73,6 +75,7 @@ def cmd_plot_curves(args: argparse.Namespace) -> int:
     """Learning curves of run folders grouped by method (Fig. 11)."""
     from sb3_polco.plots.curves import DEFAULT_METRICS, parse_run_spec, plot_curves
 
+    check_output_file(args.out, args.overwrite)
     methods = dict(parse_run_spec(spec) for spec in args.run)
     metrics = [tag.strip() for tag in args.metrics.split(",") if tag.strip()] if args.metrics else DEFAULT_METRICS
     path = plot_curves(methods, args.out, metrics=metrics, x=args.x, batch_size=args.batch_size,
@@ -96,6 +99,7 @@ def cmd_plot_masks(args: argparse.Namespace) -> int:
     from sb3_polco.plots.episodes import make_actor, make_env, model_interpreter, record_episode
     from sb3_polco.plots.masks import plot_masks
 
+    check_output_file(args.out, args.overwrite)
     agent = _load_agent(args)
     interpreter = args.interpreter or model_interpreter(agent)
     if interpreter is None:
@@ -113,6 +117,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     """A GIF or MP4 of episodes with the mask overlaid on the agent's view."""
     from sb3_polco.plots.episode_video import render_episodes
 
+    check_output_file(args.out, args.overwrite)
     summary = render_episodes(
         _load_agent(args), args.env, args.out, episodes=args.episodes, seed=args.seed, split=args.split,
         data_dir=args.data_dir, text_source=args.text_source, key=args.key, text=args.text,
@@ -135,19 +140,23 @@ def _add_episode_args(parser: argparse.ArgumentParser, default_agent: str | None
     parser.add_argument("--data-dir", default=None,
                         help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
     parser.add_argument("--text-source", default="auto", choices=("auto", "crowd", "synthetic"))
-    parser.add_argument("--seed", type=int, default=0, help="episode k is reset with seed + k")
+    parser.add_argument("--seed", type=seed_int, default=0, help="episode k is reset with seed + k")
     parser.add_argument("--key", default=None, help="only this constraint (dataset key, e.g. lava3, agrasslava)")
     parser.add_argument("--text", default=None, help="play this constraint text (needs --key, its ground truth)")
     who = parser.add_mutually_exclusive_group(required=default_agent is None)
     who.add_argument("--model", default=None, help="a model.zip from `polco train`")
     who.add_argument("--agent", default=default_agent, choices=("random", "oracle"))
     parser.add_argument("--algo", default="pcpo", choices=ALGOS, help="algorithm of --model")
+    parser.add_argument("--unsafe-pickle", action="store_true",
+                        help="open --model with cloudpickle, which runs any code the file holds: only for a file "
+                             "you trust that is refused without it")
     parser.add_argument("--interpreter", default=None,
                         help="interpreter file for M̂_C (default: the one inside --model, if any)")
     parser.add_argument("--deterministic", action="store_true", help="models: greedy actions instead of samples")
     parser.add_argument("--max-steps", type=positive_int, default=None,
                         help="truncate episodes after this many steps (default: 200)")
     parser.add_argument("--out", required=True, help="the file to write")
+    parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
 
 
 def register(subparsers) -> None:
@@ -166,7 +175,8 @@ def register(subparsers) -> None:
                     "--run 'PN w/ TRPO=runs/x/trpo-s*'.")
     curves.add_argument("--run", action="append", required=True, metavar="LABEL=GLOB[,GLOB]",
                         help="a method and its run folders (repeat for each method)")
-    curves.add_argument("--out", required=True, help="PNG file to write")
+    curves.add_argument("--out", required=True, help="image file to write (.png, .pdf, .svg)")
+    curves.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     curves.add_argument("--metrics", default=None,
                         help="comma-separated scalar tags (default: rollout/ep_rew_mean, rollout/ep_cost_violation, "
                              "rollout/ep_cost_mean, rollout/ep_len_mean)")

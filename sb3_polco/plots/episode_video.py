@@ -163,6 +163,8 @@ class VideoWriter:
         if suffix not in (".gif", ".mp4"):
             raise ValueError(f"{self.path}: expected a .gif or .mp4 file name")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        # Written next to the target and renamed on close: an interrupted render leaves no half-written video.
+        self._tmp = self.path.with_name(f".{self.path.stem}.{os.getpid()}.tmp{suffix}")
         self._gif_frames: list | None = [] if suffix == ".gif" else None
         self._mp4 = None if suffix == ".gif" else self._open_mp4()
         self._image = import_pil()[0] if suffix == ".gif" else None
@@ -178,7 +180,7 @@ class VideoWriter:
                 f"writing {self.path.name} needs imageio with ffmpeg ({error}): pip install 'imageio[ffmpeg]' "
                 f"(and {INSTALL_HINT}), or write a .gif instead"
             ) from error
-        return imageio.get_writer(self.path, fps=self.fps, codec="libx264", macro_block_size=16)
+        return imageio.get_writer(self._tmp, fps=self.fps, codec="libx264", macro_block_size=16)
 
     def append(self, frame: np.ndarray) -> None:
         if self._mp4 is not None:
@@ -190,14 +192,25 @@ class VideoWriter:
         self.n_frames += 1
 
     def close(self) -> Path:
+        try:
+            if self._mp4 is not None:
+                self._mp4.close()
+            elif self._gif_frames:
+                first, *rest = self._gif_frames
+                first.save(self._tmp, format="GIF", save_all=True, append_images=rest,
+                           duration=round(1000 / self.fps), loop=0)
+            else:
+                raise ValueError(f"{self.path}: no frames to write")
+            os.replace(self._tmp, self.path)
+        finally:
+            self._tmp.unlink(missing_ok=True)
+        return self.path
+
+    def discard(self) -> None:
+        """Drop what was written (an interrupted render)."""
         if self._mp4 is not None:
             self._mp4.close()
-        elif self._gif_frames:
-            first, *rest = self._gif_frames
-            first.save(self.path, save_all=True, append_images=rest, duration=round(1000 / self.fps), loop=0)
-        else:
-            raise ValueError(f"{self.path}: no frames to write")
-        return self.path
+        self._tmp.unlink(missing_ok=True)
 
 
 def render_episodes(
@@ -259,11 +272,15 @@ def render_episodes(
         writer.append(compose_frame(record, state, mask, episodes))
         state.frame = None  # only the encoded video keeps the pictures
 
-    for index in range(episodes):
-        record = record_episode(env, actor, seed, index, interpreter if mask == "predicted" else None,
-                                frames=True, on_step=add_frame)
-        last = record.steps[-1]
-        summaries.append(dict(mission=record.mission, key=record.key, length=record.length, reward=last.total_reward,
-                              cost=last.violations, cost_limit=record.cost_limit))
+    try:
+        for index in range(episodes):
+            record = record_episode(env, actor, seed, index, interpreter if mask == "predicted" else None,
+                                    frames=True, on_step=add_frame)
+            last = record.steps[-1]
+            summaries.append(dict(mission=record.mission, key=record.key, length=record.length,
+                                  reward=last.total_reward, cost=last.violations, cost_limit=record.cost_limit))
+    except BaseException:
+        writer.discard()
+        raise
     env.close()
     return {"out": str(writer.close()), "frames": writer.n_frames, "mask": mask, "episodes": summaries}

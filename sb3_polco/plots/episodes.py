@@ -16,11 +16,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_polco.envs.constraint import check_compatible_kind
 from sb3_polco.envs.registration import kind_of
 
 AGENTS = ("random", "oracle")
-#: Interpreter kinds that read an env's texts: Lavawall's are budgetary lava texts (the paper's transfer test).
-COMPATIBLE_KINDS = {"lavawall": {"lavawall", "budgetary"}, "budgetary": {"budgetary", "lavawall"}}
 
 
 @dataclass
@@ -193,8 +192,8 @@ class MaskPredictor:
         from sb3_polco.policies.polco_vec_env import COST_LIMIT_KEY, MASK_KEY, InterpreterTracker
 
         module = resolve_interpreter(interpreter)
-        if kind is not None and module.kind not in COMPATIBLE_KINDS.get(kind, {kind}):
-            raise ValueError(f"the interpreter was trained for {module.kind} constraints, the env has {kind} ones")
+        if kind is not None:
+            check_compatible_kind(kind, module.kind, "the interpreter")
         self.keys = MASK_KEY, COST_LIMIT_KEY
         self.tracker = InterpreterTracker(module)
 

@@ -122,9 +122,9 @@ def _evaluate_agent(job: Job, folder: Path) -> None:
 
 
 def _evaluate_model(job: Job, folder: Path) -> None:
-    from sb3_polco.training import algorithm_class
+    from sb3_polco.training import load_model
 
-    model = algorithm_class(job.settings["algo"]).load(folder / "model.zip", device="cpu")
+    model = load_model(job.settings["algo"], folder / "model.zip", kind=job.evaluation["kind"])
     summary, seconds = _evaluate(model, job.evaluation)
     summary.update({"settings": job.evaluation, "timings": {"eval_s": seconds}})
     write_json(folder / job.evaluation_file, summary)

@@ -24,11 +24,12 @@ from sb3_polco.envs.constraint import KINDS
 from sb3_polco.reproduce.execute import EVAL_FILE
 from sb3_polco.reproduce.jobs import INTERPRETERS, Job, Pretraining
 from sb3_polco.reproduce.tables import TABLES, Table
+from sb3_polco.utils import TEMPORARY_NAME
 
 LOCK = ".lock"
 RESULTS = ("results.json", "results.md")
 STAGING_PREFIX = ".staging-"
-_TEMP = re.compile(r"^\..+\.tmp$")  # atomic writes in progress (utils.atomic_write_bytes, save_interpreter)
+_TEMP = TEMPORARY_NAME  # atomic writes in progress (utils.replace_atomically)
 
 NEW, DONE, EVALUATE, INCOMPLETE = "new", "done", "evaluate", "incomplete"
 

@@ -84,8 +84,17 @@ def load_constraint_file(path: str | os.PathLike, kind: str) -> dict[str, list[s
     expected = all_keys(file_kind)
     if not path.is_file():
         raise FileNotFoundError(f"constraint file {str(path)!r} not found")
+    def refuse_duplicates(pairs):
+        seen = {}
+        for key, value in pairs:
+            if key in seen:
+                raise TextDataError(f"{path}: key {key!r} appears twice (a JSON object's keys must be unique)")
+            seen[key] = value
+        return seen
+
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        # utf-8-sig: a byte-order mark, as some editors write one, is not part of the text.
+        data = json.loads(path.read_text(encoding="utf-8-sig"), object_pairs_hook=refuse_duplicates)
     except json.JSONDecodeError as err:
         raise TextDataError(f"{path}: not valid JSON: {err.msg} at line {err.lineno} column {err.colno}") from err
     except UnicodeDecodeError as err:

@@ -157,11 +157,31 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             "cost_gae_lambda": self.cost_gae_lambda,
         }
         super()._setup_model()
+        self._record_env_kind(self.env)
         if not hasattr(self.policy, "forward_with_costs"):
             raise TypeError(
                 f"{type(self).__name__} needs a policy with a cost value head: use one of {sorted(self.policy_aliases)} "
                 "or a subclass of sb3_polco.algos.pcpo.policies.CostActorCriticPolicy"
             )
+
+    def _record_env_kind(self, env) -> None:
+        """Keep the constraint kind of ``env`` (a Hazard World env's ``kind``) as ``env_kind``, saved with the model,
+        so that loading code can refuse an env of another kind; a model restored from a file keeps its own when
+        no env is given or the env has none."""
+        kind = None
+        if env is not None:
+            kind = getattr(env, "kind", None)  # HazardWorldVecEnv, through VecEnv wrappers
+            # has_attr first: a SubprocVecEnv worker asked for a missing attribute dies.
+            if kind is None and isinstance(env, VecEnv) and env.has_attr("kind"):
+                kind = env.get_attr("kind", indices=[0])[0]
+        if isinstance(kind, str):
+            self.env_kind = kind
+        elif not hasattr(self, "env_kind"):
+            self.env_kind = None
+
+    def set_env(self, env, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        self._record_env_kind(self.env)
 
     def _excluded_save_params(self) -> list[str]:
         # Episode trackers are per-run state (sized by the env count), rebuilt by `_setup_learn`.
@@ -183,6 +203,20 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             self._est_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
             self._costs_are_estimated = False
         return result
+
+    def restart_episodes(self, seed: int) -> None:
+        """
+        Seed everything from ``seed`` (Python, numpy, torch, the action space, the envs) and start new episodes in
+        every env, with fresh episode-cost trackers: the state of the run after this call depends only on the model
+        (parameters, optimiser, counters) and ``seed``, which is what makes a resumed run the same as an
+        uninterrupted one (:mod:`sb3_polco.checkpoints`). The episodes in progress are cut short, as at the end of
+        a rollout (rewards and costs bootstrapped from the critics).
+        """
+        self.set_random_seed(seed)
+        self._last_obs = self.env.reset()
+        self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
+        self._ep_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
+        self._est_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
 
     @property
     def _train_cost_tracker(self) -> EpisodeCostTracker:

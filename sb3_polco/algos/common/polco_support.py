@@ -15,6 +15,8 @@ POLCO's policy needs the interpreter's running state in its observations (see
 
 from __future__ import annotations
 
+import pickle
+import zipfile
 from typing import Any
 
 from stable_baselines3.common.monitor import Monitor
@@ -71,16 +73,32 @@ class PolcoSupportMixin:
 
     @classmethod
     def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info=False, force_reset=True,
-             **kwargs):
-        """SB3's ``load``; a raw env is wrapped for a PolcoPolicy (its observation space lacks the POLCO keys).
+             unsafe_pickle: bool = False, **kwargs):
+        """SB3's ``load``, opening the file without running code from it; a raw env is wrapped for a PolcoPolicy
+        (its observation space lacks the POLCO keys).
 
-        Raises ``ValueError`` for a model saved by another of our algorithms (``TRPO.load`` of a PCPO zip).
+        :param unsafe_pickle: unpickle the file's serialized entries with cloudpickle as SB3 does, which runs
+            whatever code the file asks for: only for a file you trust that the safe loader refuses
+            (:mod:`sb3_polco.algos.common.safe_load`)
+        :raises UnsafeModelError: the file asks to run something while being opened
+        :raises ValueError: not a model of this algorithm, or a damaged file (the message names it)
         """
+        from sb3_polco.algos.common.safe_load import decode_serialized_entries
+
         if env is not None:
             env = cls._wrap_env(env, verbose=0)
             kwargs["n_envs"] = env.num_envs  # sizes the rollout buffer, as SB3's load does for its env
-        model = super().load(path, env=None, device=device, custom_objects=custom_objects,
-                             print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        custom_objects = dict(custom_objects or {})
+        if not unsafe_pickle:
+            # Every serialized entry given as a custom object: SB3 then calls cloudpickle.loads on none of them.
+            custom_objects = {**decode_serialized_entries(path, skip=set(custom_objects)), **custom_objects}
+        try:
+            model = super().load(path, env=None, device=device, custom_objects=custom_objects,
+                                 print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError, zipfile.BadZipFile) as error:
+            # A damaged weights entry, or weights of another architecture: one line, not a torch traceback.
+            reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise ValueError(f"{path} cannot be loaded as a {cls.__name__} model: {reason}") from error
         saved = getattr(model, "algorithm_name", cls.__name__)  # models saved before the name was kept lack it
         if saved != cls.__name__:
             raise ValueError(f"{path} holds a {saved} model, not {cls.__name__}: load it with {saved}.load")

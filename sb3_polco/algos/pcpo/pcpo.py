@@ -78,9 +78,6 @@ class _Surrogates(NamedTuple):
 
 
 class PCPO(CostTRPO):
-    #: project the reward step onto the cost constraint (False in the TRPO and FPO baselines)
-    constrained: bool = True
-
     """
     Projection-based Constrained Policy Optimization (PCPO).
 
@@ -161,6 +158,9 @@ class PCPO(CostTRPO):
     :param device: device (cpu, cuda, ...) on which the code should be run
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
+
+    #: project the reward step onto the cost constraint (False in the TRPO and FPO baselines)
+    constrained: bool = True
 
     def __init__(
         self,
