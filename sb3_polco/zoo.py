@@ -45,8 +45,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -54,6 +52,7 @@ from typing import Any
 
 import yaml
 
+from sb3_polco.interpreter.cache import DEFAULT_TRAJECTORIES, cache_dir, pretrained_interpreter
 from sb3_polco.zoo_config import (
     FILE_ALGOS,
     PretrainedInterpreter,
@@ -67,8 +66,6 @@ from sb3_polco.zoo_config import (
 #: the config files shipped with this checkout (``zoo_configs/`` beside the package)
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
 
-#: Stage-1 budget of ``pretrained:<kind>`` without ``:<trajectories>`` (paper: 5,000 random trajectories)
-DEFAULT_TRAJECTORIES = 5000
 
 _INSTALL_HINT = "rl-zoo is not installed: pip install 'sb3_polco[zoo]' (or pip install rl_zoo3)"
 
@@ -97,59 +94,6 @@ def register_algos() -> dict[str, type]:
     # rl_zoo3.ALGOS is rl_zoo3.utils.ALGOS, the one dict train.py, enjoy.py and exp_manager.py import.
     rl_zoo3.ALGOS.update(added)
     return added
-
-
-def cache_dir() -> Path:
-    """Where the launcher keeps pre-trained interpreters: ``$POLCO_CACHE_DIR``, else ``$XDG_CACHE_HOME/sb3_polco``,
-    else ``~/.cache/sb3_polco``."""
-    if os.environ.get("POLCO_CACHE_DIR"):
-        return Path(os.environ["POLCO_CACHE_DIR"]).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base).expanduser() / "sb3_polco"
-
-
-def _texts_digest(source) -> str:
-    """A digest of every text a source serves: the cache key of the interpreter trained on them."""
-    texts = {key: source.texts(key) for key in source.keys}
-    data = json.dumps({"source": type(source).__name__, "kind": source.kind, "texts": texts}, sort_keys=True)
-    return hashlib.sha256(data.encode()).hexdigest()[:12]
-
-
-def pretrained_interpreter(
-    kind: str,
-    trajectories: int = DEFAULT_TRAJECTORIES,
-    data_dir: str | None = None,
-    text_source: str = "auto",
-    progress: bool = True,
-    log: Callable[[str], None] = print,
-) -> Path:
-    """A Stage-1 interpreter file for ``kind``, pre-trained (seed 0) on the train-split texts the env will use, the
-    first time it is asked for, and cached in ``cache_dir()/interpreters/<kind>-n<trajectories>-s0-<texts>.pt``.
-
-    The training texts are part of the name (a digest of all of them), so crowd-sourced and synthetic texts,
-    or another data folder, never share a file. Every seed of a method uses the same interpreter, as in the paper.
-
-    :param kind: constraint kind
-    :param trajectories: random-policy trajectories of Stage 1
-    :param data_dir: the crowd-sourced texts (else ``$POLCO_DATA_DIR``, else the synthetic ones)
-    :param text_source: "auto", "crowd" or "synthetic"
-    :param progress: show Stage 1's progress bar
-    :param log: where to say what happens
-    """
-    from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
-    from sb3_polco.text import make_text_source
-
-    source = make_text_source(kind, "train", data_dir=data_dir, source=text_source)
-    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0-{_texts_digest(source)}.pt"
-    if path.is_file():
-        log(f"using the cached pre-trained interpreter {path}")
-        return path
-    log(f"pre-training the {kind} interpreter on {trajectories} random trajectories (once; cached as {path})")
-    model, report = pretrain(PretrainSettings(kind=kind, trajectories=trajectories, seed=0), source=source,
-                             progress=progress, log=log)
-    save_interpreter(model, path, info=report)
-    return path
 
 
 def _pre_parse(argv: list[str]) -> argparse.Namespace:

@@ -52,9 +52,20 @@ class PolcoSupportMixin:
         if not is_polco_policy(self.policy_class):
             super()._setup_model()
             return
+        from sb3_polco.interpreter import cache
         from sb3_polco.policies.polco_policy import interpreter_spec, resolve_interpreter
+        from sb3_polco.zoo_config import PretrainedInterpreter
 
-        interpreter = resolve_interpreter(self.policy_kwargs.get("interpreter"))
+        spec = self.policy_kwargs.get("interpreter")
+        placeholder = PretrainedInterpreter.parse(spec) if isinstance(spec, str) else None
+        if placeholder is not None:  # "pretrained:<kind>[:<trajectories>]", as in the zoo configs
+            interpreter = self._default_interpreter(placeholder.trajectories or cache.DEFAULT_TRAJECTORIES)
+            if interpreter is not None and interpreter.kind != placeholder.kind:
+                raise ValueError(f"interpreter={spec!r}: the env's texts are {interpreter.kind} constraints")
+        else:
+            interpreter = resolve_interpreter(spec)
+        if interpreter is None and not self.policy_kwargs.get("ground_truth", False):
+            interpreter = self._default_interpreter(cache.DEFAULT_TRAJECTORIES)
         if self.env is not None:
             self.env = wrap_for_polco(self.env, interpreter)
             self.observation_space = self.env.observation_space
@@ -65,6 +76,22 @@ class PolcoSupportMixin:
         self.policy_kwargs = {**self.policy_kwargs, "interpreter": interpreter}
         super()._setup_model()
         self.policy_kwargs = {**self.policy_kwargs, "interpreter": interpreter_spec(self.policy.interpreter)}
+
+    def _default_interpreter(self, trajectories: int):
+        """No interpreter given: the cached pre-trained one for the env's texts (Stage 1 on first use, with a
+        progress bar; :mod:`sb3_polco.interpreter.cache`). Without an env that has texts, PolcoPolicy's own error."""
+        from sb3_polco.interpreter.cache import default_interpreter_for
+
+        source = None
+        if self.env is not None:
+            sampler = getattr(self.env, "sampler", None)  # HazardWorldVecEnv, through VecEnv wrappers
+            if sampler is None and self.env.has_attr("sampler"):
+                sampler = self.env.get_attr("sampler", indices=[0])[0]
+            source = getattr(sampler, "source", None)
+        if source is None:
+            return None
+        log = print if self.verbose >= 1 else (lambda message: None)
+        return default_interpreter_for(source, trajectories, progress=True, log=log)
 
     def set_env(self, env, force_reset: bool = True) -> None:
         if is_polco_policy(self.policy_class):

@@ -1,0 +1,56 @@
+"""``PCPO("PolcoPolicy", env).learn()`` with no policy argument: the interpreter for the env's texts is pre-trained
+on first use and cached (sb3_polco/interpreter/cache.py)."""
+
+import pytest
+
+from sb3_polco import PCPO
+from sb3_polco.envs.vec_env import HazardWorldVecEnv
+from sb3_polco.interpreter import cache
+
+SMALL = dict(n_steps=16, batch_size=32, seed=0)
+
+
+@pytest.fixture
+def small_stage1(tmp_path, monkeypatch):
+    """A private cache and an 8-trajectory default Stage 1 (5,000 take minutes)."""
+    monkeypatch.setenv("POLCO_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(cache, "DEFAULT_TRAJECTORIES", 8)
+    return tmp_path / "cache" / "interpreters"
+
+
+@pytest.mark.parametrize("kind", ["budgetary", "sequential", "lavawall"])
+def test_polco_policy_needs_no_argument(small_stage1, kind):
+    env = HazardWorldVecEnv(kind, n_envs=2, seed=0, text_source="synthetic")
+    model = PCPO("PolcoPolicy", env, **SMALL)
+    model.learn(32)
+    files = list(small_stage1.glob("*.pt"))
+    interpreter_kind = "budgetary" if kind == "lavawall" else kind  # Lavawall's texts are Budgetary lava texts
+    assert len(files) == 1 and files[0].name.startswith(f"{interpreter_kind}-n8-s0-")
+    assert model.policy.interpreter.kind == interpreter_kind
+
+    # The second model loads the cached file: no second Stage 1.
+    before = files[0].stat().st_mtime_ns
+    second = PCPO("PolcoPolicy", HazardWorldVecEnv(kind, n_envs=2, seed=1, text_source="synthetic"), **SMALL)
+    assert files[0].stat().st_mtime_ns == before
+    for name, tensor in model.policy.interpreter.state_dict().items():
+        assert second.policy.interpreter.state_dict()[name].equal(tensor)
+
+
+def test_crowd_and_synthetic_texts_never_share_an_interpreter(small_stage1, data_dir):
+    PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic"), **SMALL)
+    PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", n_envs=2, data_dir=data_dir), **SMALL)
+    assert len(list(small_stage1.glob("budgetary-n8-s0-*.pt"))) == 2
+
+
+def test_the_placeholder_sets_the_stage1_budget_and_is_checked(small_stage1):
+    env = HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic")
+    PCPO("PolcoPolicy", env, policy_kwargs={"interpreter": "pretrained:budgetary:9"}, **SMALL)
+    assert [path.name.split("-")[1] for path in small_stage1.glob("*.pt")] == ["n9"]
+    with pytest.raises(ValueError, match="the env's texts are budgetary constraints"):
+        PCPO("PolcoPolicy", env, policy_kwargs={"interpreter": "pretrained:relational:9"}, **SMALL)
+
+
+def test_ground_truth_needs_no_interpreter(small_stage1):
+    PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic"),
+         policy_kwargs={"ground_truth": True}, **SMALL)
+    assert not small_stage1.exists()
