@@ -8,7 +8,17 @@ from sb3_polco.runtime import prepare_openmp
 
 prepare_openmp()  # before torch starts its OpenMP runtime (sb3_polco/runtime.py)
 
-from sb3_polco.algos import FPO, PCPO, TRPO, CostLoggerCallback, policy_aliases  # noqa: E402
+from sb3_polco.algos import (  # noqa: E402
+    FPO,
+    PCPO,
+    TRPO,
+    CostEvalCallback,
+    CostInfoWrapper,
+    CostLoggerCallback,
+    CostMonitor,
+    evaluate_policy_with_costs,
+    policy_aliases,
+)
 from sb3_polco.envs import HazardWorldEnv, HazardWorldVecEnv, LavawallEnv  # noqa: E402
 from sb3_polco.envs.registration import register_envs  # noqa: E402
 from sb3_polco.policies import CFPolicy, ConstraintFusionPolicy, PolcoPolicy, PolcoVecEnv  # noqa: E402
@@ -26,7 +36,10 @@ __all__ = [
     "TRPO",
     "CFPolicy",
     "ConstraintFusionPolicy",
+    "CostEvalCallback",
+    "CostInfoWrapper",
     "CostLoggerCallback",
+    "CostMonitor",
     "HazardWorldEnv",
     "HazardWorldVecEnv",
     "LavawallEnv",
@@ -34,4 +47,5 @@ __all__ = [
     "PolcoVecEnv",
     "__version__",
     "default_hyperparameters",
+    "evaluate_policy_with_costs",
 ]

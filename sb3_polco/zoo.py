@@ -36,7 +36,10 @@ Before ``train`` hands over to rl-zoo, the launcher
   :func:`cache_dir`) and gives rl-zoo a copy of the config file with the path filled in (written next to the
   cached interpreters; rl-zoo saves that in the run's ``config.yml``).
 
-rl-zoo's evaluation env is a plain ``DummyVecEnv`` of Hazard World: PolcoPolicy's ``predict`` carries the
+On a Hazard World env, rl-zoo's evaluation uses :class:`~sb3_polco.CostEvalCallback` (:func:`use_cost_evaluation`):
+``eval/mean_cost`` and ``eval/cost_violation`` are logged, ``evaluations.npz`` holds ``costs`` and ``cost_limits``,
+and ``best_model.zip`` is the best feasible model (then the least violating). rl-zoo's evaluation env is a plain
+``DummyVecEnv`` of Hazard World: PolcoPolicy's ``predict`` carries the
 interpreter's state itself there, while a ``ground_truth: true`` policy cannot (it reads M_C from the info), so
 train those with ``--eval-freq -1``. Hyperparameter search (``-optimize``) has no sampler for these algorithms.
 """
@@ -94,6 +97,21 @@ def register_algos() -> dict[str, type]:
     # rl_zoo3.ALGOS is rl_zoo3.utils.ALGOS, the one dict train.py, enjoy.py and exp_manager.py import.
     rl_zoo3.ALGOS.update(added)
     return added
+
+
+def use_cost_evaluation(argv: list[str]) -> bool:
+    """For a Hazard World env, have rl-zoo's ``ExperimentManager`` evaluate with
+    :class:`~sb3_polco.CostEvalCallback` (costs in the logs and ``evaluations.npz``, ``best_model.zip`` chosen by
+    feasibility first); other envs may report no cost and keep rl-zoo's ``EvalCallback``."""
+    from rl_zoo3 import exp_manager
+
+    from sb3_polco.algos import CostEvalCallback
+    from sb3_polco.envs.registration import ENV_IDS
+
+    if _pre_parse(argv).env not in ENV_IDS:
+        return False
+    exp_manager.EvalCallback = CostEvalCallback  # the name exp_manager.create_callbacks calls
+    return True
 
 
 def _pre_parse(argv: list[str]) -> argparse.Namespace:
@@ -212,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
             from rl_zoo3.train import train as entry_point
 
             rest = prepare_train_args(rest, log=lambda message: print(message, file=sys.stderr))
+            use_cost_evaluation(rest)
         elif command == "enjoy":
             from rl_zoo3.enjoy import enjoy as entry_point
         else:

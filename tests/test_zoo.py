@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -304,7 +305,8 @@ def zoo_run(tmp_path_factory):
     env = {**os.environ, "POLCO_CACHE_DIR": str(tmp / "cache"), "OMP_NUM_THREADS": "1"}
     env.pop("POLCO_DATA_DIR", None)
     cmd = [sys.executable, "-m", "sb3_polco.zoo", "train", "--algo", "pcpo", "--env", BUDGETARY, "-conf", str(conf),
-           "-f", "logs", "--eval-freq", "-1", "--seed", "0", "--num-threads", "1", "--verbose", "0"]
+           "-f", "logs", "--eval-freq", "8", "--eval-episodes", "2", "--n-eval-envs", "1", "--seed", "0",
+           "--num-threads", "1", "--verbose", "0"]
     proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return tmp, conf, proc
@@ -320,6 +322,10 @@ def test_zoo_train_saves_a_model(zoo_run):
     cached = Path(dict(saved)["policy_kwargs"]["interpreter"])
     assert cached.parent == tmp / "cache" / "interpreters" and cached.name.startswith("budgetary-n4-s0-")
     assert cached.is_file() and "pre-training the budgetary interpreter" in proc.stderr
+    # The cost-aware evaluation: costs beside rl-zoo's rewards in evaluations.npz, and a best model.
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["costs"].shape == evaluations["results"].shape == evaluations["cost_limits"].shape
+    assert evaluations["costs"].shape[1] == 2 and (run / "best_model.zip").exists()
 
 
 def test_zoo_reuses_the_cached_interpreter_and_enjoys(zoo_run, monkeypatch):

@@ -1,8 +1,15 @@
-"""A callback that gives any SB3 algorithm (TRPO, PPO, ... baselines) the rollout cost metrics of PCPO."""
+"""Callbacks with costs: the rollout cost metrics of PCPO for any SB3 algorithm, and a cost-aware ``EvalCallback``."""
 
-from stable_baselines3.common.callbacks import BaseCallback
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.vec_env import sync_envs_normalization
 
 from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs
+from sb3_polco.algos.common.evaluation import CostEvaluation, evaluate_policy_with_costs
 
 
 class CostLoggerCallback(BaseCallback):
@@ -55,3 +62,89 @@ class CostLoggerCallback(BaseCallback):
     def _on_rollout_end(self) -> None:
         assert self.tracker is not None
         self.tracker.record(self.logger)
+
+
+class CostEvalCallback(EvalCallback):
+    """
+    SB3's ``EvalCallback`` for safe RL: it evaluates with :func:`evaluate_policy_with_costs` and
+
+    - logs ``eval/mean_reward``, ``eval/mean_ep_length``, ``eval/mean_cost`` (J_C), ``eval/cost_violation``
+      (Δ_C: mean of episode cost − limit) and ``eval/violation_rate``;
+    - stores ``costs`` and ``cost_limits`` (one row per evaluation, one value per episode) in ``evaluations.npz``
+      beside SB3's ``timesteps``, ``results`` and ``ep_lengths``;
+    - saves ``best_model.zip`` by feasibility first, then reward: a model whose Δ_C <= 0 beats any that violates;
+      among feasible ones the higher J_R wins, among violating ones the lower Δ_C (picking by reward alone would
+      keep the most violating model).
+
+    Takes every argument of ``EvalCallback``, plus:
+
+    :param cost_limit: a fixed per-episode limit, or ``None`` to read it from ``info[cost_limit_info_key]``
+    :param cost_info_key: info key of the per-step cost
+    :param cost_limit_info_key: info key of the per-episode limit
+    """
+
+    def __init__(self, *args, cost_limit: float | None = None, cost_info_key: str = "cost",
+                 cost_limit_info_key: str = "cost_limit", **kwargs):
+        super().__init__(*args, **kwargs)
+        self.cost_limit = cost_limit
+        self.cost_info_key = cost_info_key
+        self.cost_limit_info_key = cost_limit_info_key
+        self.evaluations_costs: list[list[float]] = []
+        self.evaluations_cost_limits: list[list[float]] = []
+        self.last_evaluation: CostEvaluation | None = None
+        self.best_evaluation: CostEvaluation | None = None
+
+    @staticmethod
+    def is_better(new: CostEvaluation, best: CostEvaluation | None) -> bool:
+        """Feasibility first (Δ_C <= 0), then J_R among feasible models, Δ_C among violating ones."""
+        if best is None:
+            return True
+        new_ok, best_ok = new.cost_violation <= 0, best.cost_violation <= 0
+        if new_ok != best_ok:
+            return new_ok
+        return new.mean_reward > best.mean_reward if new_ok else new.cost_violation < best.cost_violation
+
+    def _on_step(self) -> bool:
+        if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
+            return True
+        if self.model.get_vec_normalize_env() is not None:
+            sync_envs_normalization(self.training_env, self.eval_env)
+        result = evaluate_policy_with_costs(
+            self.model, self.eval_env, n_eval_episodes=self.n_eval_episodes, deterministic=self.deterministic,
+            render=self.render, warn=self.warn, cost_limit=self.cost_limit, cost_info_key=self.cost_info_key,
+            cost_limit_info_key=self.cost_limit_info_key)
+        self.last_evaluation = result
+        self.last_mean_reward = result.mean_reward
+        if self.log_path is not None:
+            self.evaluations_timesteps.append(self.num_timesteps)
+            self.evaluations_results.append(result.rewards.tolist())
+            self.evaluations_length.append(result.lengths.tolist())
+            self.evaluations_costs.append(result.costs.tolist())
+            self.evaluations_cost_limits.append(result.cost_limits.tolist())
+            np.savez(self.log_path, timesteps=self.evaluations_timesteps, results=self.evaluations_results,
+                     ep_lengths=self.evaluations_length, costs=self.evaluations_costs,
+                     cost_limits=self.evaluations_cost_limits)
+        if self.verbose >= 1:
+            print(f"Eval num_timesteps={self.num_timesteps}, episode_reward={result.mean_reward:.2f} "
+                  f"+/- {np.std(result.rewards):.2f}, episode_cost={result.mean_cost:.2f}, "
+                  f"cost_violation={result.cost_violation:+.2f}")
+        for key, value in (("mean_reward", result.mean_reward), ("mean_ep_length", float(np.mean(result.lengths))),
+                           ("mean_cost", result.mean_cost), ("cost_violation", result.cost_violation),
+                           ("violation_rate", result.violation_rate)):
+            self.logger.record(f"eval/{key}", value)
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(self.num_timesteps)
+
+        continue_training = True
+        if self.is_better(result, self.best_evaluation):
+            if self.verbose >= 1:
+                print("New best model (feasibility first, then reward)")
+            self.best_evaluation = result
+            self.best_mean_reward = result.mean_reward
+            if self.best_model_save_path is not None:
+                self.model.save(os.path.join(self.best_model_save_path, "best_model"))
+            if self.callback_on_new_best is not None:
+                continue_training = self.callback_on_new_best.on_step()
+        if self.callback is not None:
+            continue_training = continue_training and self._on_event()
+        return continue_training

@@ -1,8 +1,10 @@
-"""Adapter for environments that return the cost as a separate element of ``step`` (Safety-Gymnasium style)."""
+"""Wrappers for envs that report a cost: the Safety-Gymnasium 6-tuple adapter, and a ``Monitor`` that writes the episode
+cost."""
 
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
+from stable_baselines3.common.monitor import Monitor
 
 
 class CostInfoWrapper(gym.Wrapper):
@@ -32,3 +34,51 @@ class CostInfoWrapper(gym.Wrapper):
         else:
             raise ValueError(f"Expected `step` to return 6 (or 5) elements, got {len(result)}")
         return obs, reward, terminated, truncated, info
+
+
+class EpisodeCost(gym.Wrapper):
+    """
+    Add the running episode cost and the episode's limit to every step's info (``info["episode_cost"]``, the sum of
+    ``info[cost_info_key]`` so far; ``info["episode_cost_limit"]``, ``info[cost_limit_info_key]`` or NaN when the
+    env reports none), so that SB3's ``Monitor`` can write them: see :class:`CostMonitor`.
+
+    :param env: environment reporting a per-step cost in its info
+    :param cost_info_key: info key of the per-step cost
+    :param cost_limit_info_key: info key of the episode's cost limit
+    """
+
+    def __init__(self, env: gym.Env, cost_info_key: str = "cost", cost_limit_info_key: str = "cost_limit"):
+        super().__init__(env)
+        self.cost_info_key = cost_info_key
+        self.cost_limit_info_key = cost_limit_info_key
+        self.episode_cost = 0.0
+
+    def reset(self, **kwargs):
+        self.episode_cost = 0.0
+        return self.env.reset(**kwargs)
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.episode_cost += float(info[self.cost_info_key])
+        limit = float(info.get(self.cost_limit_info_key, float("nan")))
+        return obs, reward, terminated, truncated, {**info, "episode_cost": self.episode_cost,
+                                                    "episode_cost_limit": limit}
+
+
+class CostMonitor(Monitor):
+    """
+    SB3's ``Monitor`` whose ``monitor.csv`` gains the columns ``episode_cost`` and ``episode_cost_limit`` beside
+    ``r``, ``l`` and ``t`` (rl-zoo's and SB3's readers keep working: extra columns are allowed).
+
+    :param env: environment reporting ``info[cost_info_key]`` each step
+    :param filename: as ``Monitor``'s
+    :param cost_info_key: info key of the per-step cost
+    :param cost_limit_info_key: info key of the episode's cost limit (NaN in the file when absent)
+    :param kwargs: the other arguments of ``Monitor``; its ``info_keywords`` are written after the cost columns
+    """
+
+    def __init__(self, env: gym.Env, filename: str | None = None, cost_info_key: str = "cost",
+                 cost_limit_info_key: str = "cost_limit", **kwargs):
+        keywords = tuple(kwargs.pop("info_keywords", ()))
+        super().__init__(EpisodeCost(env, cost_info_key, cost_limit_info_key), filename,
+                         info_keywords=("episode_cost", "episode_cost_limit", *keywords), **kwargs)
