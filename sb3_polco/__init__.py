@@ -23,8 +23,7 @@ from sb3_polco.envs import HazardWorldEnv, HazardWorldVecEnv, LavawallEnv  # noq
 from sb3_polco.envs.registration import register_envs  # noqa: E402
 from sb3_polco.policies import CFPolicy, ConstraintFusionPolicy, PolcoPolicy, PolcoVecEnv  # noqa: E402
 from sb3_polco.training import default_hyperparameters  # noqa: E402
-
-__version__ = "0.1.0"
+from sb3_polco.version import __version__  # noqa: E402
 
 register_envs()
 policy_aliases.setdefault("PolcoPolicy", PolcoPolicy)

@@ -187,18 +187,19 @@ def _add_train_parser(sub) -> None:
         description="POLCO by default: pre-train the constraint interpreter (Stage 1), train PolcoPolicy with PCPO\n"
                     "on the batched VecEnv (Stage 2), evaluate on the test split.\n"
                     "Writes OUT/{interpreter.pt,model.zip,tb/,eval.json,run.json}.",
-        epilog="With --config FILE (an rl-zoo style yaml, e.g. zoo_configs/pcpo.yml) the settings come from the file's "
-               "entry for --env:\n"
+        epilog="With --config FILE (an rl-zoo style yaml, e.g. sb3_polco/zoo_configs/pcpo.yml) the settings come from "
+               "the file's entry for --env:\n"
                "n_envs, n_timesteps, policy, policy_kwargs (interpreter: pretrained:<kind>[:<trajectories>] pre-trains "
                "one here,\na file path uses it, ground_truth: true), env_kwargs, and the algorithm's hyperparameters. "
                "Precedence:\nthe defaults shown < the file < --hyperparams < options given on the command line "
                "(e.g. --timesteps, --n-envs,\n--ground-truth). --env defaults to the file's only entry, else "
                "HazardWorld-Budgetary-v0; --algo to the file's name\n(pcpo.yml, trpo_cf.yml -> trpo, ...). See "
                "docs/ZOO.md.\n\n"
-               "  polco train --config zoo_configs/pcpo.yml --env HazardWorld-Relational-v0 --data-dir ../shared/hazardworld")
+               "  polco train --config sb3_polco/zoo_configs/pcpo.yml --env HazardWorld-Relational-v0 "
+               "--data-dir ../shared/hazardworld")
     # Defaults are None so that an option given can be told from one left out; TrainSettings holds the real ones.
     train.add_argument("--config", default=None, metavar="FILE",
-                       help="rl-zoo style yaml of hyperparameters (zoo_configs/*.yml); options given override it")
+                       help="rl-zoo style yaml of hyperparameters (sb3_polco/zoo_configs/*.yml); options given override it")
     train.add_argument("--env", default=None, choices=ENV_CHOICES,
                        help="environment id (default: HazardWorld-Budgetary-v0, or the config's only entry)")
     train.add_argument("--data-dir", default=None,

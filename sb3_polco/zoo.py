@@ -2,7 +2,7 @@
 
 ::
 
-    python -m sb3_polco.zoo train --algo pcpo --env HazardWorld-Budgetary-v0 -conf zoo_configs/pcpo.yml
+    python -m sb3_polco.zoo train --algo pcpo --env HazardWorld-Budgetary-v0 -conf sb3_polco/zoo_configs/pcpo.yml
     python -m sb3_polco.zoo enjoy --algo pcpo --env HazardWorld-Budgetary-v0 -f logs --no-render -n 2000
     python -m sb3_polco.zoo plot --algo pcpo --env HazardWorld-Budgetary-v0 -f logs
 
@@ -29,7 +29,7 @@ also logs the cost metrics, takes ``"PolcoPolicy"`` and runs rl-zoo's own ``MlpP
 
 Before ``train`` hands over to rl-zoo, the launcher
 
-- takes ``zoo_configs/<algo>.yml`` of this checkout when no ``-conf`` is given;
+- takes the package's ``zoo_configs/<algo>.yml`` (:data:`CONFIG_DIR`) when no ``-conf`` is given;
 - checks the entry of ``--env`` (:func:`sb3_polco.zoo_config.check_entry`; errors name file, key and value);
 - resolves the interpreter placeholder ``policy_kwargs.interpreter: pretrained:<kind>[:<trajectories>]`` to a
   pre-trained file (:func:`pretrained_interpreter`: Stage 1 once per kind, budget and training texts, kept in
@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib.resources
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -66,8 +67,8 @@ from sb3_polco.zoo_config import (
     read_config_file,
 )
 
-#: the config files shipped with this checkout (``zoo_configs/`` beside the package)
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
+#: the config files shipped with the package (``sb3_polco/zoo_configs/``, package data: also in a wheel)
+CONFIG_DIR = Path(str(importlib.resources.files("sb3_polco") / "zoo_configs"))
 
 
 _INSTALL_HINT = "rl-zoo is not installed: pip install 'sb3_polco[zoo]' (or pip install rl_zoo3)"

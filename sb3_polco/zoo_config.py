@@ -1,4 +1,4 @@
-"""rl-zoo style hyperparameter files (``zoo_configs/*.yml``): read, check, and turn into ``polco train`` settings.
+"""rl-zoo style hyperparameter files (``sb3_polco/zoo_configs/*.yml``): read, check, and turn into ``polco train`` settings.
 
 A file maps env ids to entries, as rl-zoo's ``hyperparams/<algo>.yml`` does::
 

@@ -203,3 +203,26 @@ def test_excess_constraint_trains_on_the_cost_beyond_each_budget(margin):
     assert mean_b < b  # the large budget's slack offsets the small one's overspending in the mean only
     with pytest.raises(ValueError, match="constraint"):
         PCPO("MlpPolicy", env, constraint="chance")
+
+
+def test_relative_constraint_trains_on_costs_in_units_of_the_budget():
+    """``constraint="relative"``: each step's training cost is c / (h + 1), so an episode sums to C / (h + 1), and b is
+    the mean of (C − h) / (h + 1) plus the margin (a large budget's slack counts less than a small one's excess)."""
+    horizon, n_envs, margin = 10, 2, 0.3
+    env = make_vec_env(RiskyBanditEnv, n_envs=n_envs, seed=0, env_kwargs=dict(horizon=horizon, cost_limits=(2.0, 6.0)))
+    model = PCPO("MlpPolicy", env, n_steps=4 * horizon, batch_size=80, cost_limit=None, constraint="relative", seed=0,
+                 cost_limit_margin=margin)
+    _, callback = model._setup_learn(80, None)
+    callback.on_training_start(locals(), globals())
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4 * horizon)
+    raw = model.rollout_buffer.actions[:, :, 0]  # the risky arm costs 1
+    stored = model.rollout_buffer.costs
+    episodes = model._ep_cost_tracker.rollout_episodes
+    assert {ep.limit for ep in episodes} == {2.0, 6.0}
+    for k in range(4):
+        for e in range(n_envs):
+            limit = episodes[2 * k + e].limit
+            steps = raw[k * horizon:(k + 1) * horizon, e]
+            np.testing.assert_allclose(stored[k * horizon:(k + 1) * horizon, e], steps / (limit + 1.0), rtol=1e-6)
+    b, _ = model._ep_cost_tracker.constraint_value(margin=margin, relative=True)
+    assert b == pytest.approx(np.mean([(ep.cost - ep.limit) / (ep.limit + 1.0) for ep in episodes]) + margin)

@@ -1,4 +1,5 @@
-"""rl-zoo style configs (zoo_configs/*.yml), `polco train --config`, and the rl-zoo launcher `python -m sb3_polco.zoo`."""
+"""rl-zoo style configs (sb3_polco/zoo_configs/*.yml), `polco train --config`, and the rl-zoo launcher
+`python -m sb3_polco.zoo`."""
 
 import contextlib
 import json
@@ -29,7 +30,7 @@ from sb3_polco.zoo_config import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "zoo_configs"
+CONFIGS = ROOT / "sb3_polco" / "zoo_configs"
 SHIPPED = {"pcpo": ("pcpo", "PolcoPolicy"), "trpo": ("trpo", "PolcoPolicy"), "fpo": ("fpo", "PolcoPolicy"),
            "trpo_cf": ("trpo", "CFPolicy"), "pcpo_cf": ("pcpo", "CFPolicy")}
 BUDGETARY = "HazardWorld-Budgetary-v0"

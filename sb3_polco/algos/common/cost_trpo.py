@@ -427,7 +427,8 @@ class CostTRPO(PolcoSupportMixin, TRPO):
     ) -> np.ndarray:
         """
         Read the true costs and limits, track both true and training episode costs, return the per-step costs the
-        update trains on: the training costs, or with ``constraint == "excess"`` the part of each step's training
+        update trains on: the training costs (``constraint == "relative"``: divided by the episode's h + 1), or with
+        ``constraint == "excess"`` the part of each step's training
         cost beyond its episode's budget ``B = h − margin``, ``max(0, spent + c − B) − max(0, spent − B)`` (``spent``
         the episode's training cost before the step), whose episode sum is ``max(0, C − B)``.
         """
@@ -451,6 +452,9 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             # From now on b comes from the estimated costs and limits (a second tracker, only then: it costs time).
             self._costs_are_estimated = True
             self._est_cost_tracker.update(costs, limits, dones)
+        if self.constraint == "relative":
+            # Each episode's cost in units of its budget + 1: the episode sum is C / (h + 1).
+            return (np.asarray(costs, dtype=np.float64) / (np.asarray(limits, dtype=np.float64) + 1.0)).astype(np.float32)
         if self.constraint == "excess":
             budget = limits - getattr(self, "cost_limit_margin", 0.0)  # PCPO's margin lowers the budget
             return (np.maximum(spent + costs - budget, 0.0) - np.maximum(spent - budget, 0.0)).astype(np.float32)

@@ -134,10 +134,10 @@ class EpisodeCostTracker:
             self.running_cost[idx] = 0.0
             self.running_length[idx] = 0
 
-    def constraint_value(self, excess: bool = False, margin: float = 0.0) -> tuple[float, float]:
+    def constraint_value(self, excess: bool = False, margin: float = 0.0, relative: bool = False) -> tuple[float, float]:
         """
-        ``b = J_C(π_k) − (h − margin)`` per episode (``excess``: ``E[max(0, C − (h − margin))]``), and the mean
-        episode length, from the most recent episodes.
+        ``b = J_C(π_k) − (h − margin)`` per episode (``excess``: ``E[max(0, C − (h − margin))]``; ``relative``:
+        ``E[(C − h) / (h + 1)] + margin``), and the mean episode length, from the most recent episodes.
 
         Uses the episodes finished during the last rollout (they come from the current policy); if none finished,
         the window of recent episodes; if no episode ever finished, the running (partial) episodes, whose cost so
@@ -145,13 +145,18 @@ class EpisodeCostTracker:
 
         :return: ``(b, mean episode length)``
         """
-        over = (lambda value: np.maximum(value, 0.0)) if excess else (lambda value: value)
         episodes = self.rollout_episodes or list(self.episodes)
         if episodes:
-            b = float(np.mean(over(np.array([ep.cost - ep.limit + margin for ep in episodes]))))
-            return b, float(np.mean([ep.length for ep in episodes]))
-        b = float(np.mean(over(self.running_cost - self.current_limit + margin)))
-        return b, float(max(np.mean(self.running_length), 1.0))
+            costs = np.array([ep.cost for ep in episodes])
+            limits = np.array([ep.limit for ep in episodes])
+            length = float(np.mean([ep.length for ep in episodes]))
+        else:
+            costs, limits = self.running_cost, self.current_limit
+            length = float(max(np.mean(self.running_length), 1.0))
+        if relative:
+            return float(np.mean((costs - limits) / (limits + 1.0)) + margin), length
+        over = costs - limits + margin
+        return float(np.mean(np.maximum(over, 0.0) if excess else over)), length
 
     def record(self, logger: Logger, prefix: str = "rollout/ep_cost") -> None:
         """

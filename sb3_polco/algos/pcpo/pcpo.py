@@ -28,7 +28,7 @@ from sb3_polco.algos.common.projection import PROJECTIONS, PCPOStep, Projection,
 SelfPCPO = TypeVar("SelfPCPO", bound="PCPO")
 
 #: the constraints PCPO can keep (see its ``constraint`` argument)
-CONSTRAINTS = ("mean", "excess")
+CONSTRAINTS = ("mean", "excess", "relative")
 
 
 def _every(observations: th.Tensor | dict[str, th.Tensor], k: int) -> th.Tensor | dict[str, th.Tensor]:
@@ -142,7 +142,9 @@ class PCPO(CostTRPO):
     :param constraint: ``"mean"`` (the paper's: the mean over episodes of episode cost − that episode's limit is
         kept <= 0) or ``"excess"`` (the mean of max(0, episode cost − limit) is kept <= 0: each episode's overspending
         counts, and under-spending a large budget no longer pays for a small one; the costs the critic and the cost
-        surrogate see are then the per-step excess over the budget)
+        surrogate see are then the per-step excess over the budget) or ``"relative"`` (the mean of
+        (episode cost − limit) / (limit + 1) is kept <= −margin: an episode's over- or under-spending in units of its
+        budget, so under-spending a large budget earns a small budget less; the costs trained on are c / (h + 1))
     :param cost_gamma: discount factor γ_C for costs
     :param cost_gae_lambda: GAE λ_C for cost advantages
     :param cost_info_key: info key of the per-step cost
@@ -313,7 +315,8 @@ class PCPO(CostTRPO):
         # b = J_C(π_k) − h per episode; the cost surrogate is put in the same units: (per-step mean) × episode length.
         # With the margin m the limit is h − m (for "excess": max(0, C − (h − m)), the costs measured against it too).
         b, episode_length = self._train_cost_tracker.constraint_value(excess=self.constraint == "excess",
-                                                                      margin=self.cost_limit_margin)
+                                                                      margin=self.cost_limit_margin,
+                                                                      relative=self.constraint == "relative")
         logged_b = b
         if not self.constrained:
             # TRPO (and FPO): no cost gradient and a satisfied constraint, so the step is the plain reward step
