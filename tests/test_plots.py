@@ -323,3 +323,29 @@ def test_missing_pillow_or_ffmpeg_gives_the_install_hint(monkeypatch, tmp_path):
         monkeypatch.setitem(sys.modules, name, None)
     with pytest.raises(PlotDependencyError, match=r"pip install sb3_polco\[plots\]"):
         VideoWriter(tmp_path / "x.gif")
+
+
+def test_curves_tell_methods_apart_and_take_a_font_size(runs, tmp_path):
+    from sb3_polco.plots import curves
+
+    root, _, _ = runs
+    captured = []
+    original = curves._draw_panel
+
+    def capture(ax, *args):
+        original(ax, *args)
+        captured.append(ax)
+
+    curves._draw_panel = capture
+    try:
+        curves.plot_curves({"POLCO": sorted(root.glob("pcpo-s*")), "TRPO": sorted(root.glob("trpo-s*"))},
+                           tmp_path / "c.svg", metrics=["rollout/ep_rew_mean"], font_size=7)
+    finally:
+        curves._draw_panel = original
+    lines = [line for line in captured[0].get_lines() if line.get_label().startswith(("POLCO", "TRPO"))]
+    assert len({(line.get_linestyle(), line.get_marker()) for line in lines}) == 2  # one style per method
+    assert captured[0].title.get_fontsize() < 7  # "small" relative to the 7-point base
+    assert (tmp_path / "c.svg").read_text().lstrip().startswith("<?xml")
+    import matplotlib
+
+    assert matplotlib.rcParams["font.size"] == 10.0  # nothing global changed

@@ -37,6 +37,16 @@ def agg_figure(size_px: tuple[int, int], dpi: int):
     return figure
 
 
+def style_context(font_size: float | None = None):
+    """A matplotlib ``rc_context`` with the font size given (an empty one for ``None``): settings for the figures
+    made inside it, nothing global."""
+    try:
+        import matplotlib
+    except ImportError as error:
+        raise PlotDependencyError(f"the plots need matplotlib, which is not installed: {INSTALL_HINT}") from error
+    return matplotlib.rc_context({"font.size": font_size} if font_size is not None else {})
+
+
 def save_figure(figure, path, dpi: int):
     """Save ``figure`` as PNG at ``dpi`` (no tight bounding box, so the size in pixels is the one asked for).
 

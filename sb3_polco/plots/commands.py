@@ -79,7 +79,8 @@ def cmd_plot_curves(args: argparse.Namespace) -> int:
     methods = dict(parse_run_spec(spec) for spec in args.run)
     metrics = [tag.strip() for tag in args.metrics.split(",") if tag.strip()] if args.metrics else DEFAULT_METRICS
     path = plot_curves(methods, args.out, metrics=metrics, x=args.x, batch_size=args.batch_size,
-                       smoothing=args.smooth, size_px=args.size, dpi=args.dpi, title=args.title)
+                       smoothing=args.smooth, size_px=args.size, dpi=args.dpi, title=args.title,
+                       font_size=args.font_size)
     print(f"wrote {path} ({', '.join(f'{label}: {len(runs)} runs' for label, runs in methods.items())})")
     return 0
 
@@ -187,6 +188,8 @@ def register(subparsers) -> None:
     curves.add_argument("--title", default=None)
     curves.add_argument("--size", type=_size, default=None, help="WIDTHxHEIGHT in pixels (default: 400x320 per panel)")
     curves.add_argument("--dpi", type=positive_int, default=100)
+    curves.add_argument("--font-size", type=float, default=None,
+                        help="points (default 10); a paper column: --size 990x600 --dpi 300 --font-size 7")
     curves.set_defaults(func=cmd_plot_curves)
 
     masks = plots.add_parser(

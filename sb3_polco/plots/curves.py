@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_polco.plots._deps import agg_figure, save_figure
+from sb3_polco.plots._deps import agg_figure, save_figure, style_context
 
 #: (tag, axis label) of the default panels: Fig. 11's reward, violation Δ_C and length, plus the raw episode cost.
 DEFAULT_METRICS: tuple[tuple[str, str], ...] = (
@@ -151,6 +151,10 @@ def aggregate(runs: Sequence[Scalars], x_of=None) -> Curve:
     return Curve(grid, stacked.mean(axis=0), stacked.std(axis=0), len(runs))
 
 
+#: (line style, marker) of the k-th method: lines that coincide stay told apart
+LINE_STYLES = (("-", "o"), ("--", "s"), (":", "^"), ("-.", "D"), ((0, (5, 1, 1, 1)), "v"), ((0, (1, 1)), "x"))
+
+
 def plot_curves(
     methods: Mapping[str, Sequence[str | os.PathLike]],
     out: str | os.PathLike,
@@ -161,8 +165,11 @@ def plot_curves(
     size_px: tuple[int, int] | None = None,
     dpi: int = 100,
     title: str | None = None,
+    font_size: float | None = None,
 ) -> Path:
-    """Draw one panel per metric, one line (mean over seeds) and band (± std) per method, and save a PNG.
+    """Draw one panel per metric, one line (mean over seeds) and band (± std) per method, and save the figure in the
+    format its file name says (.png, .pdf, .svg). Each method has its own colour, line style and marker, so that
+    lines that coincide stay apart in print and in grey.
 
     :param methods: label -> run folders (one per seed), e.g. ``{"POLCO": ["runs/pcpo-s0", "runs/pcpo-s1"]}``
     :param out: the PNG file
@@ -173,6 +180,8 @@ def plot_curves(
     :param size_px: (width, height) of the PNG (default: 400 x 320 per panel)
     :param dpi: dots per inch
     :param title: figure title
+    :param font_size: font size in points of every text (default: matplotlib's 10); e.g. 7 with a 3.3-inch wide
+        ``size_px`` at ``dpi`` 300 for a paper column
     :return: the path written
     """
     if x not in X_AXES:
@@ -190,15 +199,16 @@ def plot_curves(
             raise ValueError(f"method {label!r} has no run folders")
 
     width, height = size_px or (400 * len(panels), 320)
-    figure = agg_figure((width, height), dpi)
-    axes = figure.subplots(1, len(panels), squeeze=False)[0]
-    figure.set_layout_engine("constrained")
-    for ax, (tag, ylabel) in zip(axes, panels):
-        _draw_panel(ax, tag, ylabel, data, x, batch_size, smoothing)
-    axes[0].legend(loc="best", fontsize="small")
-    if title:
-        figure.suptitle(title)
-    return save_figure(figure, out, dpi)
+    with style_context(font_size):
+        figure = agg_figure((width, height), dpi)
+        axes = figure.subplots(1, len(panels), squeeze=False)[0]
+        figure.set_layout_engine("constrained")
+        for ax, (tag, ylabel) in zip(axes, panels):
+            _draw_panel(ax, tag, ylabel, data, x, batch_size, smoothing)
+        axes[0].legend(loc="best", fontsize="small")
+        if title:
+            figure.suptitle(title)
+        return save_figure(figure, out, dpi)
 
 
 def _draw_panel(ax, tag: str, ylabel: str, data: Mapping[str, list[dict[str, Scalars]]], x: str,
@@ -217,7 +227,9 @@ def _draw_panel(ax, tag: str, ylabel: str, data: Mapping[str, list[dict[str, Sca
 
         curve = aggregate(series, x_of)
         color = f"C{color_index}"
-        ax.plot(curve.x, curve.mean, color=color, label=f"{label} (n={curve.n_runs})")
+        style = LINE_STYLES[color_index % len(LINE_STYLES)]
+        ax.plot(curve.x, curve.mean, color=color, label=f"{label} (n={curve.n_runs})", linestyle=style[0],
+                marker=style[1], markevery=max(1, len(curve.x) // 8), markersize=4)
         ax.fill_between(curve.x, curve.mean - curve.std, curve.mean + curve.std, color=color, alpha=0.25, linewidth=0)
         drawn = True
     if tag in ZERO_LINE_TAGS:
