@@ -104,7 +104,7 @@ def _minigrid_steps_per_s(n_steps: int = 20_000) -> float:
 
 def _small_interpreter(folder: str, data_dir: str | None) -> str:
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
 
     path = os.path.join(folder, "interpreter.pt")
     model, report = pretrain(PretrainSettings(kind="budgetary", trajectories=100, seed=0), data_dir=data_dir,

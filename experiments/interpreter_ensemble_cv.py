@@ -20,7 +20,7 @@ import torch
 
 from sb3_polco.interpreter.dataset import collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
-from sb3_polco.interpreter.pretrain import PretrainSettings, prediction_metrics, pretrain
+from sb3_polco.interpreter.stage1 import PretrainSettings, prediction_metrics, pretrain
 from sb3_polco.interpreter.text_source import split_texts
 from sb3_polco.text import make_text_source
 from sb3_polco.utils import atomic_write_bytes

@@ -21,7 +21,7 @@ import torch
 from sb3_polco.envs.constants import GRASS, LAVA, WATER
 from sb3_polco.envs.constraint import parse_key
 from sb3_polco.interpreter.io import load_interpreter
-from sb3_polco.interpreter.pretrain import PretrainSettings, text_split
+from sb3_polco.interpreter.stage1 import PretrainSettings, text_split
 from sb3_polco.text import make_text_source
 
 HAZARDS = {"lava": LAVA, "grass": GRASS, "water": WATER}

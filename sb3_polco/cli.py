@@ -59,8 +59,11 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         print(json.dumps({"summary": summary, "episodes": results_to_dicts(results)}, indent=2))
     else:
         print(f"{args.env} ({args.split} texts), agent={args.agent}, episodes={args.episodes}, seed={args.seed}\n")
+        from sb3_polco.envs.rendering import ANSI_LEGEND
+
         print("first episode:")
         print(first_frame)
+        print(f"legend: {ANSI_LEGEND}\n")
         print(format_summary(summary))
     return 0
 
@@ -116,7 +119,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     configure_torch(threads=args.threads)
     from sb3_polco.training import train
 
-    log = functools.partial(print, file=sys.stderr)
+    log = (lambda message: None) if args.quiet else functools.partial(print, file=sys.stderr)
     if args.resume is not None:
         from sb3_polco.training import resume
 
@@ -124,13 +127,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if others or args.config or args.hyperparams or args.overwrite:
             raise ValueError(f"--resume takes every setting from {args.resume}/run.json; give no other settings "
                              f"option (got {', '.join('--' + n.replace('_', '-') for n in others) or 'a config'})")
-        summary = resume(args.resume, progress=not args.json, log=log)
+        progress = not (args.json or args.quiet)
+        summary = resume(args.resume, progress=progress, log=log, update_log=log if progress else None)
         return _print_train_summary(args, summary)
     settings = _train_settings(args)
     if args.config:
         log(f"{args.config} [{settings.env}]: {settings.algo} with {settings.policy}, {settings.timesteps} steps, "
             f"{settings.n_envs} envs, {settings.algo_kwargs}")
-    summary = train(settings, overwrite=args.overwrite, progress=not args.json, log=log, unsafe_pickle=args.unsafe_pickle)
+    progress = not (args.json or args.quiet)
+    summary = train(settings, overwrite=args.overwrite, progress=progress, log=log, unsafe_pickle=args.unsafe_pickle,
+                    update_log=log if progress else None)
     return _print_train_summary(args, summary)
 
 
@@ -170,12 +176,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                            deterministic=args.deterministic, with_oracle=True, progress=not args.json,
                            split=args.split, data_dir=args.data_dir, text_source=args.text_source)
     summary = summarize(results, group_by=group_by)
+    from sb3_polco.text import describe_texts, make_text_source
+
+    texts = describe_texts(make_text_source(kind, args.split, data_dir=args.data_dir, source=args.text_source))
     if args.json:
-        print(json.dumps({"summary": summary, "episodes": results_to_dicts(results) if args.episodes_out else None},
-                         indent=2))
+        print(json.dumps({"summary": summary, "texts": texts, "split": args.split,
+                          "episodes": results_to_dicts(results) if args.episodes_out else None}, indent=2))
     else:
         who = args.model or args.agent
-        print(f"{who} on {args.env} ({args.split} texts), {args.episodes} episodes, seed {args.seed}:")
+        print(f"{who} on {args.env} ({args.split} split of the {texts} texts), {args.episodes} episodes, "
+              f"seed {args.seed}:")
         print(format_summary(summary))
     return 0
 
@@ -236,7 +246,9 @@ def _add_train_parser(sub) -> None:
     train.add_argument("--resume", default=None, metavar="OUT",
                        help="continue the run folder OUT from its last checkpoint, with the settings of OUT/run.json "
                             "(the same model as an uninterrupted run)")
-    train.add_argument("--json", action="store_true")
+    train.add_argument("--json", action="store_true", help="print the summary as JSON, nothing else")
+    train.add_argument("-q", "--quiet", action="store_true",
+                       help="no progress bars nor per-update lines (stderr keeps warnings and errors)")
     train.set_defaults(func=_cmd_train)
 
 

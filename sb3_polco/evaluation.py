@@ -6,6 +6,7 @@ Agents are anything with SB3's ``predict(obs, state, episode_start, deterministi
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -144,6 +145,21 @@ def results_to_dicts(results: list[EpisodeResult]) -> list[dict]:
     return [asdict(r) for r in results]
 
 
+def warn_other_texts(model, source) -> str | None:
+    """Warn (and return the message) when a model trained on one kind of texts is evaluated on another, e.g. a
+    model of the crowd-sourced texts on the synthetic ones because ``--data-dir`` was left out."""
+    from sb3_polco.text import describe_texts
+
+    trained = getattr(model, "env_texts", None)
+    used = describe_texts(source)
+    if trained is None or trained == used:
+        return None
+    message = (f"the model was trained on {trained} texts and is evaluated on {used} ones"
+               + (f"; give --data-dir {trained.split(':', 1)[1]} to use its own" if trained.startswith("crowd:") else ""))
+    warnings.warn(message, stacklevel=3)
+    return message
+
+
 def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int = 32, deterministic: bool = False,
                  with_oracle: bool = True, progress: bool = False, **env_kwargs) -> list[EpisodeResult]:
     """Play ``n_episodes`` with an SB3 model on a batched :class:`~sb3_polco.envs.HazardWorldVecEnv`.
@@ -169,6 +185,7 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     n_envs = max(1, min(n_envs, n_episodes))
     rounds = -(-n_episodes // n_envs)
     raw = HazardWorldVecEnv(kind, n_envs, seed=seed, **env_kwargs)
+    warn_other_texts(model, raw.sampler.source)
     if model == "random":
         model = RandomAgent(raw.action_space, seed=seed)
     elif model == "oracle":

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -199,17 +199,43 @@ def load_model(algo: str, path, kind: str | None = None, device: str = "cpu", un
     return model
 
 
+def provenance() -> dict[str, Any]:
+    """What ran: the package versions and, for a git checkout, its commit (and whether it had local changes)."""
+    import platform
+    import subprocess
+    from importlib.metadata import PackageNotFoundError, version
+
+    versions = {"python": platform.python_version()}
+    for name in ("sb3_polco", "torch", "stable_baselines3", "sb3_contrib", "gymnasium", "numpy"):
+        try:
+            versions[name] = version(name.replace("_", "-"))
+        except PackageNotFoundError:
+            versions[name] = None
+    root = Path(__file__).resolve().parent.parent
+    commit, dirty = None, None
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip() or None
+        dirty = bool(subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=10, check=True).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass  # not a checkout (an installed wheel), or no git
+    return {"versions": versions, "git_commit": commit, "git_dirty": dirty}
+
+
 def _write_json(path: Path, data: dict) -> None:
     atomic_write_bytes(path, (json.dumps(data, indent=2, default=str) + "\n").encode())
 
 
 def train(settings: TrainSettings, overwrite: bool = False, progress: bool = True, log=print,
-          unsafe_pickle: bool = False, callback=None) -> dict:
+          unsafe_pickle: bool = False, callback=None, update_log=None) -> dict:
     """Run one training job; returns the evaluation summary (also written to ``OUT/eval.json``).
 
     ``unsafe_pickle``: open ``settings.trained_agent`` with cloudpickle (runs code from the file; see
     :meth:`PCPO.load <sb3_polco.algos.common.polco_support.PolcoSupportMixin.load>`). ``callback``: an SB3 callback
-    (or list) run beside the package's own during ``learn``."""
+    (or list) run beside the package's own during ``learn``. ``update_log``: a function that gets one line per
+    policy update (steps, reward, cost, Δ_C, steps/s; :class:`~sb3_polco.algos.common.callbacks.UpdateLineCallback`)
+    instead of the progress bar of ``learn``."""
     import torch
 
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
@@ -230,7 +256,7 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
                       **settings.env_kwargs)
     _check_cached_interpreter(settings, overwrite)
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / "run.json", asdict(settings))
+    _write_json(out / "run.json", {**asdict(settings), "provenance": provenance()})
     torch.manual_seed(settings.seed)
     timings: dict[str, float] = {}
 
@@ -242,10 +268,10 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
         model.set_random_seed(env_seed)
         model.tensorboard_log = str(out / "tb")
     return _learn_and_evaluate(settings, model, model.num_timesteps + settings.timesteps, progress, timings,
-                               reset_num_timesteps=settings.trained_agent is None, callback=callback)
+                               reset_num_timesteps=settings.trained_agent is None, callback=callback, log=update_log)
 
 
-def resume(out: str | Path, progress: bool = True, log=print, callback=None) -> dict:
+def resume(out: str | Path, progress: bool = True, log=print, callback=None, update_log=None) -> dict:
     """Continue the run in ``out`` from its last checkpoint (``polco train --resume OUT``), with the settings of its
     ``run.json``; on the same seed it ends with the model of an uninterrupted run (:mod:`sb3_polco.checkpoints`)."""
     from sb3_polco.checkpoints import CHECKPOINT_FILE, CHECKPOINT_INFO_FILE
@@ -259,7 +285,9 @@ def resume(out: str | Path, progress: bool = True, log=print, callback=None) -> 
     if not (out / CHECKPOINT_FILE).is_file() or not (out / CHECKPOINT_INFO_FILE).is_file():
         raise FileNotFoundError(f"{out} has no checkpoint to resume from (one is written every checkpoint_every "
                                 "updates); train it again instead")
-    settings = TrainSettings(**{**json.loads((out / "run.json").read_text()), "out": str(out)})
+    recorded = json.loads((out / "run.json").read_text())
+    names = {f.name for f in fields(TrainSettings)}
+    settings = TrainSettings(**{**{k: v for k, v in recorded.items() if k in names}, "out": str(out)})
     settings.check()
     info = json.loads((out / CHECKPOINT_INFO_FILE).read_text())
     model = algorithm_class(settings.algo).load(out / CHECKPOINT_FILE, device=settings.device)
@@ -269,22 +297,26 @@ def resume(out: str | Path, progress: bool = True, log=print, callback=None) -> 
     model.tensorboard_log = str(out / "tb")
     log(f"resuming {out} at {model.num_timesteps} of {info['total_timesteps']} env steps")
     return _learn_and_evaluate(settings, model, info["total_timesteps"], progress, {}, reset_num_timesteps=False,
-                               callback=callback)
+                               callback=callback, log=update_log)
 
 
 def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, progress: bool, timings: dict,
-                        reset_num_timesteps: bool, callback=None) -> dict:
+                        reset_num_timesteps: bool, callback=None, log=None) -> dict:
+    from sb3_polco.algos.common.callbacks import UpdateLineCallback
     from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
     from sb3_polco.evaluation import evaluate_vec, summarize
 
     out = settings.out_dir
     callbacks = [HyperparameterSummaryCallback(settings=settings)]
+    if log is not None:
+        callbacks.append(UpdateLineCallback(log, total_timesteps))
     if settings.checkpoint_every:
         callbacks.append(ResumableCheckpoint(out, settings.seed, settings.checkpoint_every, total_timesteps))
     if callback is not None:
         callbacks.extend(callback if isinstance(callback, list) else [callback])
     start = time.perf_counter()
-    model.learn(total_timesteps - model.num_timesteps, progress_bar=progress, tb_log_name=settings.run_name,
+    model.learn(total_timesteps - model.num_timesteps, progress_bar=progress and log is None,
+                tb_log_name=settings.run_name,
                 reset_num_timesteps=reset_num_timesteps, callback=callbacks)
     timings["train_s"] = time.perf_counter() - start
     replace_atomically(out / "model.zip", model.save)
@@ -372,7 +404,7 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
 
 
 def _stage1_settings(settings: TrainSettings):
-    from sb3_polco.interpreter.pretrain import PretrainSettings
+    from sb3_polco.interpreter.stage1 import PretrainSettings
 
     return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed)
 
@@ -391,7 +423,7 @@ def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:
 
 def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: dict) -> str:
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import pretrain
+    from sb3_polco.interpreter.stage1 import pretrain
 
     path = out / "interpreter.pt"
     wanted = _stage1_settings(settings)
@@ -407,4 +439,8 @@ def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: 
                              log=log)
     timings["pretrain_s"] = time.perf_counter() - start
     save_interpreter(model, path, info=report)
+    val = report.get("validation", {})
+    if val:
+        log(f"Stage 1 done in {timings['pretrain_s']:.0f} s: validation (held-out texts, {val.get('n_maps', '?')} maps) "
+            f"cell accuracy {val['acc']:.4f}, ROC AUC {val['auc']:.4f}, MSE(ĥ_C) {val['mse']:.3f}")
     return str(path)

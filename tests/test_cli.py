@@ -30,7 +30,7 @@ def test_rollout_random_is_deterministic_and_prints_a_table(capsys):
     assert capsys.readouterr().out == first
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "| all | 2 |" in out and "mission:" in out
+    assert "| all | 2 |" in out and "mission:" in out and "legend: # wall  L lava" in out
 
 
 def test_rollout_group_by_key_and_png(tmp_path, capsys):
@@ -106,3 +106,16 @@ def test_train_refuses_a_bad_device_before_writing(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "device='gpu'" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_train_says_what_happens_per_update_and_stage1_accuracy(tmp_path, capsys):
+    args = ["train", "--timesteps", "64", "--n-envs", "4", "--pretrain-trajectories", "8", "--eval-episodes", "2",
+            "--text-source", "synthetic", "--hyperparams", "n_steps:8", "batch_size:32"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "Stage 1 done in" in err and "cell accuracy" in err
+    lines = [line for line in err.splitlines() if line.startswith("update ")]
+    assert [line.split()[1] for line in lines] == ["1/2", "2/2"]
+    assert "32 steps (50%)" in lines[0] and "steps/s" in lines[0]
+    assert main([*args, "--out", str(tmp_path / "b"), "-q"]) == 0
+    assert not [line for line in capsys.readouterr().err.splitlines() if line.startswith(("update ", "Stage 1"))]

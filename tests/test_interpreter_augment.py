@@ -10,7 +10,7 @@ from sb3_polco.interpreter.augment import (
     permute_text,
     permuted_key,
 )
-from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
 from sb3_polco.interpreter.text_source import DictTextSource
 
 TEMPLATES = ("do not touch {e} more than {h} times", "Avoid the {e} {h} times at most", "{e} only {h} times")

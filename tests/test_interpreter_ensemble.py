@@ -16,7 +16,7 @@ from sb3_polco.interpreter import (
     save_interpreter,
 )
 from sb3_polco.interpreter.ensemble import SequentialMaskEnsemble
-from sb3_polco.interpreter.pretrain import pretrain_ensemble
+from sb3_polco.interpreter.stage1 import pretrain_ensemble
 from sb3_polco.text import HashingTokenizer, SyntheticTextSource, Vocabulary
 
 TEXTS = ["Do not touch the lava more than 3 times.", "Stay off the water.", "Walk on grass at most twice."]

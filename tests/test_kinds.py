@@ -73,3 +73,17 @@ def test_a_cached_interpreter_of_other_settings_is_not_reused(budgetary_run, tmp
     assert main([*args, "--pretrain-trajectories", "8"]) == 0
     assert "using the interpreter pre-trained earlier" in capsys.readouterr().err
     assert cached.read_bytes() == before
+
+
+def test_evaluating_on_other_texts_than_the_training_ones_warns(budgetary_run, data_dir, capsys):
+    model = load_model("pcpo", budgetary_run / "model.zip")
+    assert model.env_texts == "synthetic"
+    with pytest.warns(UserWarning, match="trained on synthetic texts and is evaluated on crowd:"):
+        assert main(["evaluate", "--model", str(budgetary_run / "model.zip"), "--episodes", "2", "--data-dir",
+                     str(data_dir)]) == 0
+    assert "test split of the crowd:" in capsys.readouterr().out
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the same texts: no warning
+        assert main(["evaluate", "--model", str(budgetary_run / "model.zip"), "--episodes", "2", *SYNTHETIC]) == 0

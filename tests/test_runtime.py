@@ -69,3 +69,17 @@ def test_training_on_cuda_runs_end_to_end(tmp_path):
     summary = train(TrainSettings(ground_truth=True, timesteps=2_000, n_envs=4, eval_episodes=8, device="cuda",
                                   out=str(tmp_path / "run")), progress=False)
     assert summary["timesteps"] >= 2_000
+
+
+def test_the_command_line_starts_without_torch():
+    """`polco --help` must not load torch (seconds): the packages import their heavy names on first use."""
+    code = "import sys, sb3_polco, sb3_polco.cli; sb3_polco.cli.build_parser(); assert 'torch' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+
+
+def test_polco_policies_resolve_whatever_was_imported_first():
+    code = ("from sb3_polco.algos import PCPO; from sb3_polco.envs.vec_env import HazardWorldVecEnv; "
+            "env = HazardWorldVecEnv('budgetary', 2, text_source='synthetic'); "
+            "m = PCPO('CFPolicy', env, n_steps=8, batch_size=16); assert type(m.policy).__name__ == "
+            "'ConstraintFusionPolicy'; assert 'PolcoPolicy' in PCPO.policy_aliases")
+    subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": os.getcwd()})

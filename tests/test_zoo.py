@@ -126,6 +126,10 @@ def test_train_config_tiny_run_writes_the_run_folder(tmp_path, capsys):
     run = json.loads((out / "run.json").read_text())
     assert (run["env"], run["algo"], run["policy"], run["n_envs"], run["pretrain_trajectories"]) == (
         BUDGETARY, "pcpo", "PolcoPolicy", 4, 4)
+    # What ran: package versions and the commit of this checkout.
+    assert run["provenance"]["versions"]["torch"] and run["provenance"]["versions"]["stable_baselines3"]
+    commit = run["provenance"]["git_commit"]
+    assert commit is None or (len(commit) == 40 and int(commit, 16) >= 0)
     # --hyperparams over the file, the file over training.py's defaults.
     assert run["algo_kwargs"]["n_steps"] == 8 and run["algo_kwargs"]["batch_size"] == 32
     assert run["algo_kwargs"]["projection"] == "kl" and run["algo_kwargs"]["cost_gae_lambda"] == 0.9

@@ -107,6 +107,10 @@ _ANSI_CHARS = {EMPTY: " ", WALL: "#", LAVA: "L", WATER: "~", GRASS: '"', BALL: "
 _AGENT_CHARS = ">v<^"
 
 
+#: what the characters of :func:`render_ansi` stand for
+ANSI_LEGEND = '# wall  L lava  ~ water  " grass  b ball  x box  k key  > v < ^ the agent, facing that way'
+
+
 def render_ansi(object_map: np.ndarray, agent_pos, agent_dir: int, mission: str = "") -> str:
     """A text map: ``#`` wall, ``L`` lava, ``~`` water, ``"`` grass, ``b`` ball, ``x`` box, ``k`` key, arrow agent."""
     width, height = object_map.shape

@@ -6,37 +6,42 @@
 - :func:`save_interpreter` / :func:`load_interpreter`: one ``torch.load(weights_only=True)`` file.
 - :func:`pretrain`: Stage 1 on random-policy rollouts; :func:`evaluate_interpreter`: Fig. 4a metrics.
 - :class:`RuleBasedInterpreter`: the naive-Bayes baseline.
+
+The names are imported on first use (they need torch; the command-line registration does not).
 """
 
-from sb3_polco.interpreter.cost_estimate import RunningCostEstimate, budget_mask, step_cost, update_cost_total
-from sb3_polco.interpreter.evaluation import evaluate_interpreter
-from sb3_polco.interpreter.io import InterpreterFileError, load_interpreter, save_interpreter
-from sb3_polco.interpreter.metrics import roc_auc
-from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig, InterpreterState, default_config
-from sb3_polco.interpreter.own_cell import OwnCellTracker, update_own_cell, with_own_cell
-from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
-from sb3_polco.interpreter.rule_based import RuleBasedInterpreter
-from sb3_polco.interpreter.text_source import DictTextSource
+import importlib
 
-__all__ = [
-    "ConstraintInterpreter",
-    "DictTextSource",
-    "InterpreterConfig",
-    "InterpreterFileError",
-    "InterpreterState",
-    "OwnCellTracker",
-    "PretrainSettings",
-    "RuleBasedInterpreter",
-    "RunningCostEstimate",
-    "budget_mask",
-    "default_config",
-    "evaluate_interpreter",
-    "load_interpreter",
-    "pretrain",
-    "roc_auc",
-    "save_interpreter",
-    "step_cost",
-    "update_cost_total",
-    "update_own_cell",
-    "with_own_cell",
-]
+_EXPORTS = {
+    "RunningCostEstimate": "sb3_polco.interpreter.cost_estimate",
+    "budget_mask": "sb3_polco.interpreter.cost_estimate",
+    "step_cost": "sb3_polco.interpreter.cost_estimate",
+    "update_cost_total": "sb3_polco.interpreter.cost_estimate",
+    "evaluate_interpreter": "sb3_polco.interpreter.evaluation",
+    "InterpreterFileError": "sb3_polco.interpreter.io",
+    "load_interpreter": "sb3_polco.interpreter.io",
+    "save_interpreter": "sb3_polco.interpreter.io",
+    "roc_auc": "sb3_polco.interpreter.metrics",
+    "ConstraintInterpreter": "sb3_polco.interpreter.model",
+    "InterpreterConfig": "sb3_polco.interpreter.model",
+    "InterpreterState": "sb3_polco.interpreter.model",
+    "default_config": "sb3_polco.interpreter.model",
+    "OwnCellTracker": "sb3_polco.interpreter.own_cell",
+    "update_own_cell": "sb3_polco.interpreter.own_cell",
+    "with_own_cell": "sb3_polco.interpreter.own_cell",
+    "PretrainSettings": "sb3_polco.interpreter.stage1",
+    "pretrain": "sb3_polco.interpreter.stage1",
+    "RuleBasedInterpreter": "sb3_polco.interpreter.rule_based",
+    "DictTextSource": "sb3_polco.interpreter.text_source",
+}
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'sb3_polco.interpreter' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
+
+
+__all__ = sorted(_EXPORTS)

@@ -55,7 +55,7 @@ def pretrained_interpreter(
     :param log: where to say what happens
     """
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
     from sb3_polco.text import make_text_source
 
     source = make_text_source(kind, "train", data_dir=data_dir, source=text_source)

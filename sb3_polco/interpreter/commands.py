@@ -19,7 +19,7 @@ KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
 def cmd_pretrain(args: argparse.Namespace) -> int:
     """Run Stage 1 and save the interpreter to ``--out``."""
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain, pretrain_ensemble
+    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain, pretrain_ensemble
 
     check_output_file(args.out, args.overwrite)  # before Stage 1, not after it
     settings = PretrainSettings(
@@ -152,7 +152,7 @@ def cmd_interpreter_join(args: argparse.Namespace) -> int:
     import torch
 
     from sb3_polco.interpreter.io import load_interpreter, save_interpreter
-    from sb3_polco.interpreter.pretrain import join_interpreters
+    from sb3_polco.interpreter.stage1 import join_interpreters
 
     check_output_file(args.out, args.overwrite)
     torch.set_num_threads(args.threads or min(4, torch.get_num_threads()))

@@ -71,7 +71,7 @@ def execute(task: Job | Pretraining) -> None:
 
 def _pretrain(task: Pretraining) -> None:
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.pretrain import PretrainSettings, pretrain
+    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
 
     if Path(task.path).exists():
         return

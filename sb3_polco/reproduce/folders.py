@@ -117,7 +117,7 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
     left out: it changes the numerics, not what is learned.
     """
     from sb3_polco.interpreter.io import read_payload
-    from sb3_polco.interpreter.pretrain import PretrainSettings
+    from sb3_polco.interpreter.stage1 import PretrainSettings
     from sb3_polco.text import make_text_source
 
     path = out / pretraining.path

@@ -106,7 +106,7 @@ class Pretraining:
     """Stage 1 of one kind: the interpreter every run of that kind uses.
 
     :param kind: constraint kind
-    :param settings: :class:`~sb3_polco.interpreter.pretrain.PretrainSettings` arguments
+    :param settings: :class:`~sb3_polco.interpreter.stage1.PretrainSettings` arguments
     :param data_dir: crowd-sourced texts
     :param text_source: "auto", "crowd" or "synthetic"
     :param threads: torch threads of the pre-training (not part of the settings a cached file is checked

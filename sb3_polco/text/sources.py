@@ -164,6 +164,14 @@ class CrowdTextSource(TextSource):
         return sum(len(self._texts[key]) for key in self.keys)
 
 
+def describe_texts(source: TextSource) -> str:
+    """Where a source's texts come from, split aside: ``"crowd:<data folder>"`` or ``"synthetic"`` (what a model
+    records about its training texts, and what an evaluation compares it with)."""
+    if isinstance(source, CrowdTextSource):
+        return f"crowd:{source.path.parent.resolve()}"
+    return "synthetic" if isinstance(source, SyntheticTextSource) else type(source).__name__
+
+
 def make_text_source(
     kind: str,
     split: str = "train",
@@ -197,6 +205,7 @@ __all__ = [
     "TextDataError",
     "TextSource",
     "data_file",
+    "describe_texts",
     "load_constraint_file",
     "make_text_source",
     "require_data_dir",

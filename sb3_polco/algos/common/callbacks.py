@@ -148,3 +148,63 @@ class CostEvalCallback(EvalCallback):
         if self.callback is not None:
             continue_training = continue_training and self._on_event()
         return continue_training
+
+
+class UpdateLineCallback(BaseCallback):
+    """
+    One line per policy update: env steps (and the share of the run done), the mean episode reward and cost over the
+    recent episodes (SB3's window), the cost violation Δ_C, and the env steps per second since the start::
+
+        update 12/100  120,000 steps (12%)  reward 3.21  cost 5.40  Δ_C +2.71  5,130 steps/s
+
+    :param log: where the lines go (``polco train``: stderr)
+    :param total_timesteps: the run's target step count, for the share done (``None``: not shown)
+    """
+
+    def __init__(self, log=print, total_timesteps: int | None = None):
+        super().__init__()
+        self.log = log
+        self.total_timesteps = total_timesteps
+        self._printed_updates = 0
+        self._start: tuple[float, int] | None = None
+
+    def _on_training_start(self) -> None:
+        import time
+
+        self._start = (time.perf_counter(), self.model.num_timesteps)
+        self._printed_updates = self.model._n_updates
+
+    def _on_rollout_start(self) -> None:
+        self._print_update()
+
+    def _on_training_end(self) -> None:
+        self._print_update()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _print_update(self) -> None:
+        import time
+
+        model = self.model
+        if model._n_updates == self._printed_updates or self._start is None:
+            return
+        self._printed_updates = model._n_updates
+        steps = model.num_timesteps
+        parts = [f"update {model._n_updates}"]
+        if self.total_timesteps:
+            parts[0] += f"/{-(-self.total_timesteps // (model.n_steps * model.n_envs))}"
+            parts.append(f"{steps:,} steps ({steps / self.total_timesteps:.0%})")
+        else:
+            parts.append(f"{steps:,} steps")
+        if model.ep_info_buffer:
+            parts.append(f"reward {np.mean([info['r'] for info in model.ep_info_buffer]):.2f}")
+        tracker = getattr(model, "_ep_cost_tracker", None)
+        if tracker is not None and tracker.episodes:
+            costs = np.array([ep.cost for ep in tracker.episodes])
+            limits = np.array([ep.limit for ep in tracker.episodes])
+            parts.append(f"cost {costs.mean():.2f}  Δ_C {np.mean(costs - limits):+.2f}")
+        elapsed = time.perf_counter() - self._start[0]
+        if elapsed > 0:
+            parts.append(f"{(steps - self._start[1]) / elapsed:,.0f} steps/s")
+        self.log("  ".join(parts))

@@ -36,6 +36,19 @@ from sb3_polco.algos.common.polco_support import PolcoSupportMixin
 from sb3_polco.algos.common.policies import policy_aliases
 
 
+def _texts_of(env) -> str | None:
+    """Where a Hazard World env's texts come from (``None`` for other envs)."""
+    from sb3_polco.text import describe_texts
+
+    if env is None:
+        return None
+    sampler = getattr(env, "sampler", None)  # HazardWorldVecEnv, through VecEnv wrappers
+    if sampler is None and isinstance(env, VecEnv) and env.has_attr("sampler"):
+        sampler = env.get_attr("sampler", indices=[0])[0]
+    source = getattr(sampler, "source", None)
+    return None if source is None else describe_texts(source)
+
+
 class CostTRPO(PolcoSupportMixin, TRPO):
     """
     TRPO (sb3-contrib) that also collects per-step costs, trains nothing new by itself, and logs episode costs.
@@ -160,14 +173,15 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         self._record_env_kind(self.env)
         if not hasattr(self.policy, "forward_with_costs"):
             raise TypeError(
-                f"{type(self).__name__} needs a policy with a cost value head: use one of {sorted(self.policy_aliases)} "
+                f"{type(self).__name__} needs a policy with a cost value head: use one of {self.policy_aliases.names()} "
                 "or a subclass of sb3_polco.algos.pcpo.policies.CostActorCriticPolicy"
             )
 
     def _record_env_kind(self, env) -> None:
-        """Keep the constraint kind of ``env`` (a Hazard World env's ``kind``) as ``env_kind``, saved with the model,
-        so that loading code can refuse an env of another kind; a model restored from a file keeps its own when
-        no env is given or the env has none."""
+        """Keep the constraint kind of ``env`` (a Hazard World env's ``kind``) as ``env_kind`` and where its texts
+        come from as ``env_texts`` (:func:`~sb3_polco.text.describe_texts`), saved with the model, so that loading
+        code can refuse an env of another kind and warn about other texts; a model restored from a file keeps its
+        own when no env is given or the env has none."""
         kind = None
         if env is not None:
             kind = getattr(env, "kind", None)  # HazardWorldVecEnv, through VecEnv wrappers
@@ -178,6 +192,11 @@ class CostTRPO(PolcoSupportMixin, TRPO):
             self.env_kind = kind
         elif not hasattr(self, "env_kind"):
             self.env_kind = None
+        texts = _texts_of(env)
+        if texts is not None:
+            self.env_texts = texts
+        elif not hasattr(self, "env_texts"):
+            self.env_texts = None
 
     def set_env(self, env, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)

@@ -113,8 +113,37 @@ CnnPolicy = CostActorCriticCnnPolicy
 MultiInputPolicy = CostMultiInputActorCriticPolicy
 
 #: Policy names accepted by PCPO and FPO (shared by both; add entries to register custom policies).
-policy_aliases: dict[str, type[BasePolicy]] = {
-    "MlpPolicy": MlpPolicy,
-    "CnnPolicy": CnnPolicy,
-    "MultiInputPolicy": MultiInputPolicy,
-}
+class PolicyAliases(dict):
+    """SB3's name -> policy class table, in which the POLCO policies (``"PolcoPolicy"``, ``"CFPolicy"``) resolve on
+    first use: the algorithms need not import the interpreter to be imported, and ``PCPO("PolcoPolicy", env)`` works
+    whichever module the user imported first. SB3 looks a name up with ``in`` then ``[]``; both know these names."""
+
+    LAZY = {"PolcoPolicy": ("sb3_polco.policies.polco_policy", "PolcoPolicy"),
+            "CFPolicy": ("sb3_polco.policies.polco_policy", "ConstraintFusionPolicy")}
+
+    def __missing__(self, name: str) -> type[BasePolicy]:
+        if name not in self.LAZY:
+            raise KeyError(name)
+        import importlib
+
+        module, attribute = self.LAZY[name]
+        self[name] = policy = getattr(importlib.import_module(module), attribute)
+        return policy
+
+    def __contains__(self, name: object) -> bool:
+        return super().__contains__(name) or name in self.LAZY
+
+    def get(self, name: str, default=None):
+        if name in self:
+            return self[name]  # through __missing__ for a lazy name (dict.get would not call it)
+        return default
+
+    def __iter__(self):
+        return iter(self.names())
+
+    def names(self) -> list[str]:
+        """Every name, the lazy ones included."""
+        return sorted({*self.keys(), *self.LAZY})
+
+
+policy_aliases: PolicyAliases = PolicyAliases(MlpPolicy=MlpPolicy, CnnPolicy=CnnPolicy, MultiInputPolicy=MultiInputPolicy)
