@@ -150,20 +150,24 @@ DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.02, "ba
 COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
 
 
-#: PCPO on Budgetary enforces J_C <= h_C − 2 (``cost_limit_margin``, not in the paper): the linearised projection
-#: and a noisy b leave the constraint value hovering around its target, half of the time above it. At 1M steps
-#: (3 seeds) the margin took Δ_C from +0.82 ± 0.16 to −1.29 ± 0.12 for J_R 5.00 -> 4.72 (docs/RESULTS.md). Budgetary
-#: only: where every h_C is 0 (relational, sequential) a margin leaves no policy feasible.
-PCPO_MARGIN_KWARGS = {"budgetary": {"cost_limit_margin": 2.0}}
+#: PCPO on Budgetary keeps the mean of (C − h_C) / (h_C + 1) at or below −0.6 (``constraint="relative"``,
+#: ``cost_limit_margin=0.6``; not in the paper, whose constraint is the mean of C − h_C <= 0). In the paper's mean a
+#: large budget's slack pays for a small budget's overspending; measured in units of each episode's budget + 1 it
+#: pays far less, and the margin keeps the noisy, linearised constraint value below its target rather than around
+#: it. At 1M steps over 3 seeds, against the mean with margin 2: Δ_C at h_C = 0 +1.03 -> +0.29, violating episodes
+#: 17% -> 8%, Δ_C −1.17 -> −1.62, J_R 5.20 -> 4.95; the same on train-split texts (docs/RESULTS.md). Budgetary
+#: only: where every h_C is 0 (relational, sequential) the two constraints are one, and a margin leaves no policy
+#: feasible.
+PCPO_CONSTRAINT_KWARGS = {"budgetary": {"constraint": "relative", "cost_limit_margin": 0.6}}
 
 
 def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: str = "budgetary") -> dict[str, Any]:
     """The hyperparameters ``polco train`` gives ``algo`` ("pcpo", "trpo" or "fpo") on a Hazard World VecEnv of
-    ``n_envs`` envs of constraint ``kind``: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but for TRPO, PCPO's margin
-    on Budgetary (:data:`PCPO_MARGIN_KWARGS`), and 10,000-step batches (``n_steps = 10000 // n_envs``). For the SB3
-    API::
+    ``n_envs`` envs of constraint ``kind``: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but for TRPO, PCPO's
+    constraint on Budgetary (:data:`PCPO_CONSTRAINT_KWARGS`), and 10,000-step batches (``n_steps = 10000 // n_envs``).
+    For the SB3 API::
 
-        PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs, env.kind), policy_kwargs=...)
+        PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs, env.kind))
     """
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r}; expected one of {', '.join(ALGOS)}")
@@ -171,7 +175,7 @@ def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: str = "b
     if algo != "trpo":
         kwargs.update(COST_ALGO_KWARGS)
     if algo == "pcpo":
-        kwargs.update(PCPO_MARGIN_KWARGS.get(kind, {}))
+        kwargs.update(PCPO_CONSTRAINT_KWARGS.get(kind, {}))
     return kwargs
 
 

@@ -16,7 +16,7 @@ from sb3_polco import FPO, PCPO, TRPO
 from sb3_polco.cli import _train_settings as train_settings
 from sb3_polco.cli import build_parser, main
 from sb3_polco.envs.registration import ENV_IDS, kind_of
-from sb3_polco.training import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, PCPO_MARGIN_KWARGS, TrainSettings
+from sb3_polco.training import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, PCPO_CONSTRAINT_KWARGS, TrainSettings
 from sb3_polco.zoo_config import (
     FILE_ALGOS,
     LinearSchedule,
@@ -100,8 +100,9 @@ def test_shipped_config_loads_and_validates(stem, env_id):
         assert kwargs[key] == value, f"{path} [{env_id}]: {key}={kwargs[key]!r}, training.py has {value!r}"
     if algo != "trpo":
         assert {k: kwargs[k] for k in COST_ALGO_KWARGS} == COST_ALGO_KWARGS
-    margin = PCPO_MARGIN_KWARGS.get(kind_of(env_id), {}) if algo == "pcpo" else {}
-    assert kwargs.get("cost_limit_margin") == margin.get("cost_limit_margin"), f"{path} [{env_id}]: cost_limit_margin"
+    constraint = PCPO_CONSTRAINT_KWARGS.get(kind_of(env_id), {}) if algo == "pcpo" else {}
+    for key in ("constraint", "cost_limit_margin"):
+        assert kwargs.get(key) == constraint.get(key), f"{path} [{env_id}]: {key}"
     assert kwargs.get("penalty") == (1.0 if algo == "fpo" else None)
     # rl-zoo's view of the same entry: PolcoPolicy names the interpreter of the env's kind.
     zoo = check_entry(config_entry(path, env_id), env_id, algo, lambda key: str(path), for_zoo=True)

@@ -35,7 +35,8 @@ HazardWorld-Budgetary-v0:
   cost_gamma: 1.0
   cost_gae_lambda: 0.9
   projection: kl
-  cost_limit_margin: 2.0  # J_C <= h_C - 2: sb3_polco/training.py, PCPO_MARGIN_KWARGS
+  constraint: relative  # mean of (J_C - h_C) / (h_C + 1) <= -0.6: sb3_polco/training.py, PCPO_CONSTRAINT_KWARGS
+  cost_limit_margin: 0.6
 
 HazardWorld-Relational-v0:
   n_envs: 50
