@@ -141,6 +141,9 @@ def prepare_train_args(argv: list[str], log: Callable[[str], None] = print) -> l
     if any(arg in ("-h", "--help") for arg in argv):
         return argv
     known = _pre_parse(argv)
+    if known.algo in FILE_ALGOS and any(arg in ("-optimize", "--optimize-hyperparameters") for arg in argv):
+        raise ValueError(f"-optimize: rl-zoo has no hyperparameter sampler for {known.algo} (rl_zoo3's "
+                         "HYPERPARAMS_SAMPLER); compare settings with -params runs, e.g. -params target_kl:0.01")
     if known.algo not in FILE_ALGOS or known.env not in ENV_IDS:
         return argv
     conf = known.conf_file

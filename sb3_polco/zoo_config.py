@@ -61,6 +61,26 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs", "env_kwargs", "c
 ZOO_ONLY_KEYS = ("normalize", "env_wrapper", "vec_env_wrapper", "frame_stack", "monitor_kwargs", "noise_type",
                  "noise_std", "replay_buffer_class", "replay_buffer_kwargs")
 
+#: rl-zoo keys that cannot work with Hazard World observations, and why (refused before rl-zoo runs)
+_REFUSED_FOR_HAZARD_WORLD = {
+    "normalize": "Hazard World observations are an image of object ids and the text's token ids, which must not be "
+                 "normalised, and a reward-only VecNormalize breaks rl-zoo's evaluation (its eval env is not wrapped "
+                 "the same way); the rewards are already in [0, 1] per object",
+    "frame_stack": "the policies carry their memory in the observation (PolcoVecEnv: Ĉ_tot, the own cell, the "
+                   "sequential memory, the time left); stacking frames would stack those too",
+}
+
+#: rl-zoo keys of off-policy algorithms only
+_OFF_POLICY_KEYS = ("noise_type", "noise_std", "replay_buffer_class", "replay_buffer_kwargs")
+
+
+def _is_off(key: str, value: Any) -> bool:
+    """Whether an rl-zoo ``normalize`` / ``frame_stack`` value asks for nothing (false, or a stack of 1 frame)."""
+    if value is None or value is False:
+        return True
+    return key == "frame_stack" and not isinstance(value, bool) and value == 1
+
+
 #: algorithm arguments a launcher sets itself (from its own command line), never a config file
 _SET_BY_LAUNCHER = {"env": "the launcher", "seed": "--seed", "tensorboard_log": "the launcher (-tb for rl-zoo)",
                     "verbose": "--verbose", "device": "--device", "_init_setup_model": "the launcher"}
@@ -68,6 +88,10 @@ _SET_BY_LAUNCHER = {"env": "the launcher", "seed": "--seed", "tensorboard_log": 
 #: arguments that take Python classes, which a YAML value cannot be
 _PYTHON_OBJECTS = ("rollout_buffer_class", "activation_fn", "optimizer_class", "features_extractor_class",
                    "features_extractor_kwargs")
+
+#: ``policy_kwargs`` that may be a torch class written as in rl-zoo (``"dict(activation_fn=nn.ReLU)"``) -> its base
+_CLASS_KWARGS = {"activation_fn": lambda: __import__("torch").nn.Module,
+                 "optimizer_class": lambda: __import__("torch").optim.Optimizer}
 
 #: ``policy_kwargs`` names of ``PolcoPolicy`` only
 _POLCO_ONLY = ("interpreter", "ground_truth", "freeze_interpreter", "use_mask", "use_budget_mask",
@@ -254,11 +278,35 @@ def _literal(node: ast.AST) -> Any:
         return [_literal(element) for element in node.elts]
     if isinstance(node, ast.Tuple):
         return tuple(_literal(element) for element in node.elts)
+    if isinstance(node, ast.Attribute):
+        return _torch_class(ast.unparse(node))
     try:
         return ast.literal_eval(node)
     except ValueError:
-        raise ValueError(f"{ast.unparse(node)} is not a literal (names such as nn.ReLU need Python: use the "
-                         "Python API)") from None
+        raise ValueError(f"{ast.unparse(node)} is not a literal, nor a torch activation or optimizer class "
+                         "(nn.ReLU, th.optim.Adam, ...)") from None
+
+
+#: the prefixes rl-zoo's configs write torch's modules with (rl-zoo evaluates them with ``nn`` and ``th`` imported)
+_TORCH_PREFIXES = {"nn": "torch.nn", "th.nn": "torch.nn", "torch.nn": "torch.nn", "th.optim": "torch.optim",
+                   "torch.optim": "torch.optim"}
+
+
+def _torch_class(name: str) -> type:
+    """The class a dotted name such as ``nn.ReLU`` or ``th.optim.Adam`` stands for: looked up, never evaluated, and
+    only among torch's activation and optimizer classes."""
+    import importlib
+
+    import torch
+
+    prefix, _, attribute = name.rpartition(".")
+    module = _TORCH_PREFIXES.get(prefix)
+    value = getattr(importlib.import_module(module), attribute, None) if module else None
+    base = torch.nn.Module if module == "torch.nn" else torch.optim.Optimizer
+    if not (isinstance(value, type) and issubclass(value, base)) or (
+            base is torch.nn.Module and value.__module__ != "torch.nn.modules.activation"):
+        raise ValueError(f"{name} is not a torch activation or optimizer class (nn.ReLU, th.optim.Adam, ...)")
+    return value
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -380,6 +428,22 @@ def _zoo_policies() -> tuple[str, ...]:
     return (*POLICIES, *sorted(set(policy_aliases) - set(POLICIES)))
 
 
+def _check_policy_kwarg(check: _Checker, key: str, item: Any, policy: str) -> Any:
+    """One ``policy_kwargs`` entry, checked against the policy's arguments."""
+    name = f"policy_kwargs.{key}"
+    if key in _CLASS_KWARGS and isinstance(item, type) and issubclass(item, _CLASS_KWARGS[key]()):
+        return item  # from a dict(...) string: nn.ReLU, th.optim.Adam (rl-zoo's forms)
+    if key in _PYTHON_OBJECTS:
+        raise check.fail(name, item, "nothing: it needs a Python class, which a config file cannot give (in a "
+                                     "dict(...) string: activation_fn=nn.ReLU, optimizer_class=th.optim.Adam)")
+    if key in _POLCO_ONLY and policy != "PolcoPolicy":
+        raise check.fail(name, item, f"nothing: {key} is a PolcoPolicy argument and the policy is {policy}")
+    known = policy_parameters(policy)
+    if key not in known:
+        raise check.fail(name, item, f"one of the {policy} arguments {', '.join(sorted(known - set(_PYTHON_OBJECTS)))}")
+    return item
+
+
 def _check_policy_kwargs(check: _Checker, value: Any, policy: str, kind: str, for_zoo: bool) -> tuple[dict, dict]:
     """(policy kwargs for the policy, TrainSettings fields: interpreter, ground_truth, pretrain_trajectories)."""
     if isinstance(value, str):
@@ -391,17 +455,7 @@ def _check_policy_kwargs(check: _Checker, value: Any, policy: str, kind: str, fo
         value = {}
     if not isinstance(value, dict):
         raise check.fail("policy_kwargs", value, "a mapping or a dict(...) string")
-    known = policy_parameters(policy)
-    kwargs, fields = {}, {}
-    for key, item in value.items():
-        name = f"policy_kwargs.{key}"
-        if key in _PYTHON_OBJECTS:
-            raise check.fail(name, item, "nothing: it needs a Python class, which a config file cannot give")
-        if key in _POLCO_ONLY and policy != "PolcoPolicy":
-            raise check.fail(name, item, f"nothing: {key} is a PolcoPolicy argument and the policy is {policy}")
-        if key not in known:
-            raise check.fail(name, item, f"one of the {policy} arguments {', '.join(sorted(known - set(_PYTHON_OBJECTS)))}")
-        kwargs[key] = item
+    kwargs, fields = {key: _check_policy_kwarg(check, key, item, policy) for key, item in value.items()}, {}
     if policy != "PolcoPolicy":
         return kwargs, fields
     ground_truth = kwargs.pop("ground_truth", False)
@@ -467,6 +521,10 @@ def _check_key(check: _Checker, key: str, value: Any, params: dict, out: dict, f
         out["timesteps"] = check.positive_int(key, value)
     elif key == "env_kwargs":
         out["env_kwargs"] = _check_env_kwargs(check, value, for_zoo)
+    elif key in _OFF_POLICY_KEYS:
+        raise check.fail(key, value, "nothing: an off-policy key, and PCPO, TRPO and FPO are on-policy")
+    elif key in _REFUSED_FOR_HAZARD_WORLD and not _is_off(key, value):
+        raise check.fail(key, value, f"false or nothing: {_REFUSED_FOR_HAZARD_WORLD[key]}")
     elif key == "callback" or key in ZOO_ONLY_KEYS:
         # sb3_polco's PCPO, TRPO and FPO log rollout/ep_cost_* themselves; no callback is needed for costs.
         if not for_zoo and value is not None:

@@ -177,14 +177,16 @@ BAD_ENTRIES = [
     ({"projection": "l3"}, ["projection", "kl, l2"]),
     ({"n_stepz": 8}, ["n_stepz", "a known key", "n_steps"]),
     ({"seed": 1}, ["seed", "--seed"]),
-    ({"normalize": True}, ["normalize", "sb3_polco.zoo"]),
+    ({"normalize": True}, ["normalize", "must not be normalised"]),
+    ({"frame_stack": 4}, ["frame_stack", "carry their memory in the observation"]),
+    ({"noise_type": "normal"}, ["noise_type", "off-policy"]),
     ({"callback": "sb3_polco.CostLoggerCallback"}, ["callback", "sb3_polco.zoo"]),
     ({"policy": "MlpPolicy"}, ["policy", "PolcoPolicy, CFPolicy"]),
     ({"policy_kwargs": {"interpreter": "pretrained:lava"}}, ["policy_kwargs.interpreter", "pretrained:<kind>"]),
     ({"policy_kwargs": {"interpreter": "pretrained:relational"}}, ["policy_kwargs.interpreter", "the env's"]),
     ({"policy_kwargs": {"interpreter": "missing.pt"}}, ["policy_kwargs.interpreter", "existing file"]),
     ({"policy_kwargs": {"ground_truth": True, "interpreter": "pretrained:budgetary"}}, ["policy_kwargs.interpreter"]),
-    ({"policy_kwargs": "dict(activation_fn=nn.ReLU)"}, ["policy_kwargs", "nn.ReLU", "literal"]),
+    ({"policy_kwargs": "dict(activation_fn=os.system)"}, ["policy_kwargs", "os.system", "torch activation"]),
     ({"policy_kwargs": {"use_maks": False}}, ["policy_kwargs.use_maks", "use_mask"]),
     ({"policy": "CFPolicy", "policy_kwargs": {"interpreter": "pretrained:budgetary"}}, ["PolcoPolicy argument"]),
     ({"env_kwargs": {"split": "test"}}, ["env_kwargs.split", "train split"]),
@@ -231,8 +233,21 @@ def test_rl_zoo_string_forms():
     assert parse_dict_string("dict(net_arch=dict(pi=[64], vf=[64]), ortho_init=False)") == {
         "net_arch": {"pi": [64], "vf": [64]}, "ortho_init": False}
     assert parse_dict_string("{'use_mask': False}") == {"use_mask": False}
-    with pytest.raises(ValueError, match="not a literal"):
-        parse_dict_string("dict(activation_fn=nn.Tanh)")
+    # rl-zoo's names of torch classes are looked up (never evaluated), among activations and optimizers only.
+    import torch
+
+    assert parse_dict_string("dict(activation_fn=nn.Tanh, optimizer_class=th.optim.RMSprop)") == {
+        "activation_fn": torch.nn.Tanh, "optimizer_class": torch.optim.RMSprop}
+    for bad in ("dict(activation_fn=nn.Linear)", "dict(activation_fn=__import__('os').system)", "dict(f=os.system)"):
+        with pytest.raises(ValueError, match=r"not a literal|not a torch activation"):
+            parse_dict_string(bad)
+    checked = check_entry({"policy": "PolcoPolicy", "policy_kwargs": "dict(activation_fn=nn.ReLU, "
+                           "interpreter='pretrained:budgetary')"}, BUDGETARY, "pcpo", lambda key: "x", for_zoo=True)
+    assert checked["policy_kwargs"]["activation_fn"] is torch.nn.ReLU
+    assert check_entry({"policy": "CFPolicy", "normalize": False, "frame_stack": 1}, BUDGETARY, "pcpo", lambda key: "x",
+                       for_zoo=True)
+    with pytest.raises(ZooConfigError, match="normalize=True"):
+        check_entry({"normalize": True, "policy": "CFPolicy"}, BUDGETARY, "pcpo", lambda key: "x", for_zoo=True)
     schedule = LinearSchedule(1e-3)
     assert (schedule(1.0), schedule(0.5), repr(schedule)) == (1e-3, 5e-4, "lin_0.001")
     assert PretrainedInterpreter.parse("pretrained:sequential:10") == PretrainedInterpreter("sequential", 10)
@@ -298,6 +313,8 @@ def test_zoo_checks_the_config_before_rl_zoo(tmp_path, capsys):
     assert zoo.prepare_train_args(gt, log=pytest.fail) == gt
     with pytest.raises(ZooConfigError, match="-params: n_steps=0"):
         zoo.prepare_train_args([*shipped, "-params", "n_steps:0"])
+    with pytest.raises(ValueError, match="-optimize: rl-zoo has no hyperparameter sampler for pcpo"):
+        zoo.prepare_train_args([*shipped, "-optimize"])
     with pytest.raises(ZooConfigError, match="resolved in the config file only"):
         zoo.prepare_train_args([*shipped, "-params", "policy_kwargs:dict(interpreter='pretrained:budgetary')"])
 
