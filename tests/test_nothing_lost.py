@@ -50,6 +50,8 @@ def test_train_checks_its_run_folder_first(tmp_path, capsys):
     _one_line_error(capsys, "is a file, not a folder")
     assert main(["train", "--ground-truth", "--timesteps", "32", "--out", str(afile)]) == 2
     _one_line_error(capsys, "is a file, not a folder")
+    assert main(["reproduce", "table2a", "--timesteps", "32", "--out", str(afile / "sub")]) == 2
+    _one_line_error(capsys, "is a file, not a folder")
 
 
 def test_rollout_png_is_not_replaced(tmp_path, capsys):

@@ -24,7 +24,7 @@ from sb3_polco.envs.constraint import KINDS
 from sb3_polco.reproduce.execute import EVAL_FILE
 from sb3_polco.reproduce.jobs import INTERPRETERS, Job, Pretraining
 from sb3_polco.reproduce.tables import TABLES, Table
-from sb3_polco.utils import TEMPORARY_NAME
+from sb3_polco.utils import TEMPORARY_NAME, check_output_dir
 
 LOCK = ".lock"
 RESULTS = ("results.json", "results.md")
@@ -41,10 +41,9 @@ def _foreign(path: Path, expected: str) -> ValueError:
 def check_contents(out: Path, table: Table) -> None:
     """Raise ``ValueError`` naming the first entry of ``OUT``, ``OUT/interpreters`` or ``OUT/<table>`` that
     the runner does not write (so a mistyped ``--out`` never mixes runs into someone's folder)."""
+    check_output_dir(out, "--out")  # not a file, nor below one
     if not out.exists():
         return
-    if not out.is_dir():
-        raise ValueError(f"--out {out}: is a file; expected a folder")
     for entry in sorted(out.iterdir()):
         if entry.name == LOCK or (entry.is_dir() and entry.name in (*TABLES, INTERPRETERS)):
             continue
