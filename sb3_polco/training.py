@@ -309,8 +309,11 @@ def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, pr
     from sb3_polco.algos.common.callbacks import UpdateLineCallback
     from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
     from sb3_polco.evaluation import evaluate_vec, summarize
+    from sb3_polco.plots.dashboard import write_dashboard_layout
 
     out = settings.out_dir
+    # TensorBoard's CUSTOM SCALARS tab of OUT/tb shows reward, violations and the PCPO step from the start.
+    write_dashboard_layout(out / "tb", "dashboard")
     callbacks = [HyperparameterSummaryCallback(settings=settings)]
     if log is not None:
         callbacks.append(UpdateLineCallback(log, total_timesteps))

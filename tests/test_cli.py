@@ -85,6 +85,7 @@ def test_train_end_to_end_tiny(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["overall"]["n_episodes"] == 4 and summary["timesteps"] >= 64
     assert {p.name for p in out.iterdir()} >= {"interpreter.pt", "model.zip", "tb", "eval.json", "run.json"}
+    assert list((out / "tb" / "dashboard").glob("events*"))  # the custom-scalars layout, from the start
     assert main(args) == 2  # an existing model is never overwritten
     assert "exists" in capsys.readouterr().err
     assert main(["evaluate", "--model", str(out / "model.zip"), "--episodes", "2", "--text-source", "synthetic",

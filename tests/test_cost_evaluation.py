@@ -117,3 +117,23 @@ def test_pcpo_on_a_safety_gymnasium_style_env():
     assert len(model._ep_cost_tracker.episodes) > 0  # costs reached PCPO through info["cost"]
     result = evaluate_policy_with_costs(model, env, n_eval_episodes=4)
     assert (result.cost_limits == 3.0).all() and (result.costs >= 0).all()
+
+
+def test_omnisafe_names_mirror_the_rollout_metrics():
+    from stable_baselines3.common.logger import Logger
+
+    from sb3_polco.algos import OmniSafeNamesCallback
+
+    recorded = {}
+
+    class Capture(Logger):
+        def record(self, key, value, exclude=None):
+            recorded.setdefault(key, []).append(value)
+            super().record(key, value, exclude)
+
+    model = PCPO("MlpPolicy", _bandit(0, n_envs=2), **SMALL)
+    model.set_logger(Capture(folder=None, output_formats=[]))
+    model.learn(128, callback=OmniSafeNamesCallback())
+    assert recorded["Metrics/EpCost"][-1] == pytest.approx(recorded["rollout/ep_cost_mean"][-1])
+    assert recorded["Metrics/EpRet"][-1] == pytest.approx(recorded["rollout/ep_rew_mean"][-1])
+    assert recorded["Metrics/EpLen"][-1] == pytest.approx(recorded["rollout/ep_len_mean"][-1])

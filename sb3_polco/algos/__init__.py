@@ -1,6 +1,6 @@
 """Constrained policy optimisation for Stable-Baselines3: PCPO, the FPO baseline, and cost logging for any algorithm."""
 
-from sb3_polco.algos.common.callbacks import CostEvalCallback, CostLoggerCallback
+from sb3_polco.algos.common.callbacks import CostEvalCallback, CostLoggerCallback, OmniSafeNamesCallback
 from sb3_polco.algos.common.costs import NonFiniteError
 from sb3_polco.algos.common.evaluation import CostEvaluation, evaluate_policy_with_costs
 from sb3_polco.algos.common.safe_load import UnsafeModelError
@@ -23,6 +23,7 @@ __all__ = [
     "CostMultiInputActorCriticPolicy",
     "EpisodeCost",
     "NonFiniteError",
+    "OmniSafeNamesCallback",
     "UnsafeModelError",
     "evaluate_policy_with_costs",
     "policy_aliases",

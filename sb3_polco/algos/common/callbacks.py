@@ -208,3 +208,23 @@ class UpdateLineCallback(BaseCallback):
         if elapsed > 0:
             parts.append(f"{(steps - self._start[1]) / elapsed:,.0f} steps/s")
         self.log("  ".join(parts))
+
+
+class OmniSafeNamesCallback(BaseCallback):
+    """
+    Also log the episode metrics under OmniSafe's names, for dashboards and scripts written for OmniSafe:
+    ``Metrics/EpRet``, ``Metrics/EpCost`` and ``Metrics/EpLen`` (the same windows as SB3's ``rollout/ep_rew_mean``,
+    PCPO's ``rollout/ep_cost_mean`` and ``rollout/ep_len_mean``), recorded at the end of each rollout.
+    """
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        model = self.model
+        if model.ep_info_buffer:
+            self.logger.record("Metrics/EpRet", float(np.mean([info["r"] for info in model.ep_info_buffer])))
+            self.logger.record("Metrics/EpLen", float(np.mean([info["l"] for info in model.ep_info_buffer])))
+        tracker = getattr(model, "_ep_cost_tracker", None)
+        if tracker is not None and tracker.episodes:
+            self.logger.record("Metrics/EpCost", float(np.mean([ep.cost for ep in tracker.episodes])))
