@@ -36,17 +36,19 @@ Before ``train`` hands over to rl-zoo, the launcher
   :func:`cache_dir`) and gives rl-zoo a copy of the config file with the path filled in (written next to the
   cached interpreters; rl-zoo saves that in the run's ``config.yml``).
 
-On a Hazard World env, rl-zoo's evaluation uses :class:`~sb3_polco.CostEvalCallback` (:func:`use_cost_evaluation`):
+On a Hazard World env (:func:`cost_aware`), rl-zoo's evaluation uses :class:`~sb3_polco.CostEvalCallback`:
 ``eval/mean_cost`` and ``eval/cost_violation`` are logged, ``evaluations.npz`` holds ``costs`` and ``cost_limits``,
-and ``best_model.zip`` is the best feasible model (then the least violating). rl-zoo's evaluation env is a plain
+and ``best_model.zip`` is the best feasible model (then the least violating); its ``monitor.csv`` files have the
+columns ``episode_cost`` and ``episode_cost_limit`` (:class:`~sb3_polco.CostMonitor`). rl-zoo's evaluation env is a plain
 ``DummyVecEnv`` of Hazard World: PolcoPolicy's ``predict`` carries the
 interpreter's state itself there, while a ``ground_truth: true`` policy cannot (it reads M_C from the info), so
-train those with ``--eval-freq -1``. Hyperparameter search (``-optimize``) has no sampler for these algorithms.
+train those with ``--eval-freq -1``. Hyperparameter search (``-optimize``) has no sampler for these algorithms: refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import importlib.resources
 import sys
@@ -100,19 +102,28 @@ def register_algos() -> dict[str, type]:
     return added
 
 
-def use_cost_evaluation(argv: list[str]) -> bool:
-    """For a Hazard World env, have rl-zoo's ``ExperimentManager`` evaluate with
+@contextlib.contextmanager
+def cost_aware(argv: list[str]):
+    """While rl-zoo trains on a Hazard World env: its ``ExperimentManager`` evaluates with
     :class:`~sb3_polco.CostEvalCallback` (costs in the logs and ``evaluations.npz``, ``best_model.zip`` chosen by
-    feasibility first); other envs may report no cost and keep rl-zoo's ``EvalCallback``."""
+    feasibility first), and ``make_vec_env`` monitors with :class:`~sb3_polco.CostMonitor` (``episode_cost`` and
+    ``episode_cost_limit`` in the ``monitor.csv`` files). Other envs may report no cost and keep rl-zoo's classes.
+    Both are put back on exit."""
     from rl_zoo3 import exp_manager
+    from stable_baselines3.common import env_util
 
-    from sb3_polco.algos import CostEvalCallback
+    from sb3_polco.algos import CostEvalCallback, CostMonitor
     from sb3_polco.envs.registration import ENV_IDS
 
     if _pre_parse(argv).env not in ENV_IDS:
-        return False
-    exp_manager.EvalCallback = CostEvalCallback  # the name exp_manager.create_callbacks calls
-    return True
+        yield False
+        return
+    saved = exp_manager.EvalCallback, env_util.Monitor
+    exp_manager.EvalCallback, env_util.Monitor = CostEvalCallback, CostMonitor  # the names rl-zoo's code calls
+    try:
+        yield True
+    finally:
+        exp_manager.EvalCallback, env_util.Monitor = saved
 
 
 def _pre_parse(argv: list[str]) -> argparse.Namespace:
@@ -234,7 +245,6 @@ def main(argv: list[str] | None = None) -> int:
             from rl_zoo3.train import train as entry_point
 
             rest = prepare_train_args(rest, log=lambda message: print(message, file=sys.stderr))
-            use_cost_evaluation(rest)
         elif command == "enjoy":
             from rl_zoo3.enjoy import enjoy as entry_point
         else:
@@ -242,7 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ImportError, ValueError, FileNotFoundError) as error:
         print(f"sb3_polco.zoo {command}: error: {error}", file=sys.stderr)
         return 2
-    _run_rl_zoo(f"sb3_polco.zoo {command}", entry_point, rest)
+    with cost_aware(rest) if command == "train" else contextlib.nullcontext():
+        _run_rl_zoo(f"sb3_polco.zoo {command}", entry_point, rest)
     return 0
 
 

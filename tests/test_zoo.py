@@ -349,6 +349,9 @@ def test_zoo_train_saves_a_model(zoo_run):
     evaluations = np.load(run / "evaluations.npz")
     assert evaluations["costs"].shape == evaluations["results"].shape == evaluations["cost_limits"].shape
     assert evaluations["costs"].shape[1] == 2 and (run / "best_model.zip").exists()
+    # rl-zoo's monitor files have the episode cost (CostMonitor), and the launcher put rl-zoo's classes back after.
+    monitors = list(run.glob("*.monitor.csv"))
+    assert monitors and "episode_cost,episode_cost_limit" in monitors[0].read_text().splitlines()[1]
 
 
 def test_zoo_reuses_the_cached_interpreter_and_enjoys(zoo_run, monkeypatch):
@@ -363,3 +366,18 @@ def test_zoo_reuses_the_cached_interpreter_and_enjoys(zoo_run, monkeypatch):
     monkeypatch.chdir(tmp)
     assert zoo.main(["enjoy", "--algo", "pcpo", "--env", BUDGETARY, "-f", "logs", "--no-render", "-n", "5",
                      "--verbose", "0"]) == 0
+
+
+def test_cost_aware_classes_are_put_back():
+    pytest.importorskip("rl_zoo3")
+    from rl_zoo3 import exp_manager
+    from stable_baselines3.common import env_util
+
+    from sb3_polco import CostEvalCallback, CostMonitor, zoo
+
+    before = exp_manager.EvalCallback, env_util.Monitor
+    with zoo.cost_aware(["--algo", "pcpo", "--env", BUDGETARY]) as on:
+        assert on and (exp_manager.EvalCallback, env_util.Monitor) == (CostEvalCallback, CostMonitor)
+    assert (exp_manager.EvalCallback, env_util.Monitor) == before
+    with zoo.cost_aware(["--algo", "trpo", "--env", "CartPole-v1"]) as on:  # no cost there: rl-zoo's own
+        assert not on and (exp_manager.EvalCallback, env_util.Monitor) == before
