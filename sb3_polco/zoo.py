@@ -42,7 +42,8 @@ and ``best_model.zip`` is the best feasible model (then the least violating); it
 columns ``episode_cost`` and ``episode_cost_limit`` (:class:`~sb3_polco.CostMonitor`). rl-zoo's evaluation env is a plain
 ``DummyVecEnv`` of Hazard World: PolcoPolicy's ``predict`` carries the
 interpreter's state itself there, while a ``ground_truth: true`` policy cannot (it reads M_C from the info), so
-train those with ``--eval-freq -1``. Hyperparameter search (``-optimize``) has no sampler for these algorithms: refused.
+train those with ``--eval-freq -1``. ``-optimize`` samples δ, the update size, GAE λ and the critic and CG iterations
+and scores a trial by Δ_RC (:mod:`sb3_polco.zoo_tuning`).
 """
 
 from __future__ import annotations
@@ -112,14 +113,15 @@ def cost_aware(argv: list[str]):
     from rl_zoo3 import exp_manager
     from stable_baselines3.common import env_util
 
-    from sb3_polco.algos import CostEvalCallback, CostMonitor
+    from sb3_polco.algos import CostMonitor
     from sb3_polco.envs.registration import ENV_IDS
+    from sb3_polco.zoo_tuning import SampledCostEvalCallback
 
     if _pre_parse(argv).env not in ENV_IDS:
         yield False
         return
     saved = exp_manager.EvalCallback, env_util.Monitor
-    exp_manager.EvalCallback, env_util.Monitor = CostEvalCallback, CostMonitor  # the names rl-zoo's code calls
+    exp_manager.EvalCallback, env_util.Monitor = SampledCostEvalCallback, CostMonitor  # the names rl-zoo calls
     try:
         yield True
     finally:
@@ -152,9 +154,6 @@ def prepare_train_args(argv: list[str], log: Callable[[str], None] = print) -> l
     if any(arg in ("-h", "--help") for arg in argv):
         return argv
     known = _pre_parse(argv)
-    if known.algo in FILE_ALGOS and any(arg in ("-optimize", "--optimize-hyperparameters") for arg in argv):
-        raise ValueError(f"-optimize: rl-zoo has no hyperparameter sampler for {known.algo} (rl_zoo3's "
-                         "HYPERPARAMS_SAMPLER); compare settings with -params runs, e.g. -params target_kl:0.01")
     if known.algo not in FILE_ALGOS or known.env not in ENV_IDS:
         return argv
     conf = known.conf_file
@@ -252,7 +251,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ImportError, ValueError, FileNotFoundError) as error:
         print(f"sb3_polco.zoo {command}: error: {error}", file=sys.stderr)
         return 2
-    with cost_aware(rest) if command == "train" else contextlib.nullcontext():
+    optimize = any(arg in ("-optimize", "--optimize-hyperparameters") for arg in rest)
+    with contextlib.ExitStack() as stack:
+        if command == "train" and stack.enter_context(cost_aware(rest)) and optimize:
+            from sb3_polco.zoo_tuning import register_tuning
+
+            stack.enter_context(register_tuning())  # samplers and the Δ_RC objective (sb3_polco/zoo_tuning.py)
         _run_rl_zoo(f"sb3_polco.zoo {command}", entry_point, rest)
     return 0
 
