@@ -1,3 +1,4 @@
+import contextlib
 from pathlib import Path
 
 import pytest
@@ -27,3 +28,23 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+@contextlib.contextmanager
+def gym_patches_undone():
+    """Importing rl_zoo3 swaps gymnasium's TimeLimit (and adds ``np.bool8``) for the whole process
+    (``rl_zoo3.gym_patches``); put gymnasium's own back afterwards."""
+    import gymnasium
+    import numpy as np
+    from gymnasium.envs import registration
+    from gymnasium.wrappers import common
+
+    saved = (gymnasium.wrappers.TimeLimit, common.TimeLimit)
+    had = (hasattr(registration, "TimeLimit"), hasattr(np, "bool8"))
+    try:
+        yield
+    finally:
+        gymnasium.wrappers.TimeLimit, common.TimeLimit = saved
+        for module, name, existed in ((registration, "TimeLimit", had[0]), (np, "bool8", had[1])):
+            if not existed and hasattr(module, name):
+                delattr(module, name)

@@ -1,7 +1,6 @@
 """rl-zoo style configs (sb3_polco/zoo_configs/*.yml), `polco train --config`, and the rl-zoo launcher
 `python -m sb3_polco.zoo`."""
 
-import contextlib
 import json
 import os
 import subprocess
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import gym_patches_undone as _gym_patches_undone
 
 from sb3_polco import FPO, PCPO, TRPO
 from sb3_polco.cli import _train_settings as train_settings
@@ -34,26 +34,6 @@ CONFIGS = ROOT / "sb3_polco" / "zoo_configs"
 SHIPPED = {"pcpo": ("pcpo", "PolcoPolicy"), "trpo": ("trpo", "PolcoPolicy"), "fpo": ("fpo", "PolcoPolicy"),
            "trpo_cf": ("trpo", "CFPolicy"), "pcpo_cf": ("pcpo", "CFPolicy")}
 BUDGETARY = "HazardWorld-Budgetary-v0"
-
-
-@contextlib.contextmanager
-def _gym_patches_undone():
-    """Importing rl_zoo3 swaps gymnasium's TimeLimit (and adds ``np.bool8``) for the whole process
-    (``rl_zoo3.gym_patches``); put gymnasium's own back afterwards."""
-    import gymnasium
-    import numpy as np
-    from gymnasium.envs import registration
-    from gymnasium.wrappers import common
-
-    saved = (gymnasium.wrappers.TimeLimit, common.TimeLimit)
-    had = (hasattr(registration, "TimeLimit"), hasattr(np, "bool8"))
-    try:
-        yield
-    finally:
-        gymnasium.wrappers.TimeLimit, common.TimeLimit = saved
-        for module, name, existed in ((registration, "TimeLimit", had[0]), (np, "bool8", had[1])):
-            if not existed and hasattr(module, name):
-                delattr(module, name)
 
 
 @pytest.fixture(autouse=True)
@@ -313,8 +293,6 @@ def test_zoo_checks_the_config_before_rl_zoo(tmp_path, capsys):
     assert zoo.prepare_train_args(gt, log=pytest.fail) == gt
     with pytest.raises(ZooConfigError, match="-params: n_steps=0"):
         zoo.prepare_train_args([*shipped, "-params", "n_steps:0"])
-    with pytest.raises(ValueError, match="-optimize: rl-zoo has no hyperparameter sampler for pcpo"):
-        zoo.prepare_train_args([*shipped, "-optimize"])
     with pytest.raises(ZooConfigError, match="resolved in the config file only"):
         zoo.prepare_train_args([*shipped, "-params", "policy_kwargs:dict(interpreter='pretrained:budgetary')"])
 
@@ -373,11 +351,12 @@ def test_cost_aware_classes_are_put_back():
     from rl_zoo3 import exp_manager
     from stable_baselines3.common import env_util
 
-    from sb3_polco import CostEvalCallback, CostMonitor, zoo
+    from sb3_polco import CostMonitor, zoo
+    from sb3_polco.zoo_tuning import SampledCostEvalCallback
 
     before = exp_manager.EvalCallback, env_util.Monitor
     with zoo.cost_aware(["--algo", "pcpo", "--env", BUDGETARY]) as on:
-        assert on and (exp_manager.EvalCallback, env_util.Monitor) == (CostEvalCallback, CostMonitor)
+        assert on and (exp_manager.EvalCallback, env_util.Monitor) == (SampledCostEvalCallback, CostMonitor)
     assert (exp_manager.EvalCallback, env_util.Monitor) == before
     with zoo.cost_aware(["--algo", "trpo", "--env", "CartPole-v1"]) as on:  # no cost there: rl-zoo's own
         assert not on and (exp_manager.EvalCallback, env_util.Monitor) == before

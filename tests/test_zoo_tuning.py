@@ -7,13 +7,21 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import gym_patches_undone
+
+from sb3_polco import PCPO
+from sb3_polco.envs.vec_env import HazardWorldVecEnv
+from sb3_polco.zoo_tuning import BATCH_STEPS, CostTrialEvalCallback, register_tuning, sample_params
 
 optuna = pytest.importorskip("optuna")
-pytest.importorskip("rl_zoo3")
 
-from sb3_polco import PCPO  # noqa: E402
-from sb3_polco.envs.vec_env import HazardWorldVecEnv  # noqa: E402
-from sb3_polco.zoo_tuning import BATCH_STEPS, CostTrialEvalCallback, register_tuning, sample_params  # noqa: E402
+
+@pytest.fixture(autouse=True)
+def _undo_rl_zoo_gym_patches():
+    """Importing rl_zoo3 patches gymnasium for the whole process: the other test files of this worker must not see it."""
+    pytest.importorskip("rl_zoo3")
+    with gym_patches_undone():
+        yield
 
 
 def test_the_sampler_keeps_to_its_ranges():
