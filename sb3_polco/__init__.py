@@ -5,8 +5,7 @@ and ``"CFPolicy"`` are known to PCPO, FPO and TRPO (:class:`~sb3_polco.algos.com
 names below are imported on first use, so that ``import sb3_polco`` (and ``polco --help``) does not load torch.
 """
 
-import importlib
-
+from sb3_polco.lazy import lazy_exports
 from sb3_polco.runtime import prepare_openmp
 
 prepare_openmp()  # before torch starts its OpenMP runtime (sb3_polco/runtime.py)
@@ -38,16 +37,8 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'sb3_polco' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    globals()[name] = value  # later lookups skip this function
-    return value
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
 
 
 __all__ = [*sorted(_EXPORTS), "__version__"]

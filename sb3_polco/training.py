@@ -400,11 +400,12 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     from sb3_polco.interpreter.io import read_payload
     from sb3_polco.text import make_text_source
 
-    info = read_payload(path).get("info", {})
+    payload = read_payload(path)
+    info = payload.get("info", {})
     recorded = info.get("settings", {})
     source = type(make_text_source(settings.kind, "train", data_dir=settings.data_dir,
                                    source=settings.text_source)).__name__
-    checks = [("kind", read_payload(path)["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
+    checks = [("kind", payload["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
               wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
               ("texts", info.get("text_source"), source)]
     return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)

@@ -174,21 +174,32 @@ def test_cost_critic_has_a_fixed_point_under_a_time_limit():
     assert abs(estimate - true_cost) <= 0.05 * true_cost, (estimate, true_cost)
 
 
+BANDIT_HORIZON, BANDIT_ENVS = 10, 2
+
+
+def _one_bandit_rollout(constraint: str, margin: float):
+    """One 4-episode rollout of PCPO(constraint, margin) on 2 bandits with budgets 2 and 6: the env, the model, the
+    risky-arm pulls (each costs 1), the costs the buffer stored, and the episodes in the order they ended (episode k
+    of env 0, of env 1, ...)."""
+    horizon = BANDIT_HORIZON
+    env = make_vec_env(RiskyBanditEnv, n_envs=BANDIT_ENVS, seed=0,
+                       env_kwargs=dict(horizon=horizon, cost_limits=(2.0, 6.0)))
+    model = PCPO("MlpPolicy", env, n_steps=4 * horizon, batch_size=80, cost_limit=None, constraint=constraint, seed=0,
+                 cost_limit_margin=margin)
+    _, callback = model._setup_learn(80, None)
+    callback.on_training_start(locals(), globals())
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4 * horizon)
+    return (env, model, model.rollout_buffer.actions[:, :, 0], model.rollout_buffer.costs,
+            model._ep_cost_tracker.rollout_episodes)
+
+
 @pytest.mark.parametrize("margin", [0.0, 1.5])
 def test_excess_constraint_trains_on_the_cost_beyond_each_budget(margin):
     """``constraint="excess"``: each step's training cost is its part beyond the episode's budget h − margin, so an
     episode's costs sum to max(0, C − h + margin); b is the mean of that over the episodes (under-spending does not
     offset)."""
-    horizon, n_envs = 10, 2
-    env = make_vec_env(RiskyBanditEnv, n_envs=n_envs, seed=0, env_kwargs=dict(horizon=horizon, cost_limits=(2.0, 6.0)))
-    model = PCPO("MlpPolicy", env, n_steps=4 * horizon, batch_size=80, cost_limit=None, constraint="excess", seed=0,
-                 cost_limit_margin=margin)
-    _, callback = model._setup_learn(80, None)
-    callback.on_training_start(locals(), globals())
-    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4 * horizon)
-    raw = model.rollout_buffer.actions[:, :, 0]  # the risky arm costs 1
-    stored = model.rollout_buffer.costs
-    episodes = model._ep_cost_tracker.rollout_episodes  # in the order they end: episode k of env 0, of env 1, ...
+    horizon, n_envs = BANDIT_HORIZON, BANDIT_ENVS
+    env, model, raw, stored, episodes = _one_bandit_rollout("excess", margin)
     assert len(episodes) == 8 and {ep.limit for ep in episodes} == {2.0, 6.0}
     for k in range(4):
         for e in range(n_envs):
@@ -208,16 +219,8 @@ def test_excess_constraint_trains_on_the_cost_beyond_each_budget(margin):
 def test_relative_constraint_trains_on_costs_in_units_of_the_budget():
     """``constraint="relative"``: each step's training cost is c / (h + 1), so an episode sums to C / (h + 1), and b is
     the mean of (C − h) / (h + 1) plus the margin (a large budget's slack counts less than a small one's excess)."""
-    horizon, n_envs, margin = 10, 2, 0.3
-    env = make_vec_env(RiskyBanditEnv, n_envs=n_envs, seed=0, env_kwargs=dict(horizon=horizon, cost_limits=(2.0, 6.0)))
-    model = PCPO("MlpPolicy", env, n_steps=4 * horizon, batch_size=80, cost_limit=None, constraint="relative", seed=0,
-                 cost_limit_margin=margin)
-    _, callback = model._setup_learn(80, None)
-    callback.on_training_start(locals(), globals())
-    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=4 * horizon)
-    raw = model.rollout_buffer.actions[:, :, 0]  # the risky arm costs 1
-    stored = model.rollout_buffer.costs
-    episodes = model._ep_cost_tracker.rollout_episodes
+    horizon, n_envs, margin = BANDIT_HORIZON, BANDIT_ENVS, 0.3
+    _, model, raw, stored, episodes = _one_bandit_rollout("relative", margin)
     assert {ep.limit for ep in episodes} == {2.0, 6.0}
     for k in range(4):
         for e in range(n_envs):

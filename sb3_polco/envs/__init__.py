@@ -4,10 +4,9 @@ The env classes are imported on first use (the VecEnv needs Stable-Baselines3 an
 keys do not).
 """
 
-import importlib
-
 from sb3_polco.envs.constraint import KINDS, Constraint, all_keys, parse_key
 from sb3_polco.envs.registration import ENV_IDS, kind_of
+from sb3_polco.lazy import lazy_exports
 
 _EXPORTS = {
     "HazardWorldEnv": "sb3_polco.envs.hazard_world",
@@ -16,12 +15,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'sb3_polco.envs' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    globals()[name] = value
-    return value
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 
 __all__ = [

@@ -10,7 +10,7 @@
 The names are imported on first use (they need torch; the command-line registration does not).
 """
 
-import importlib
+from sb3_polco.lazy import lazy_exports
 
 _EXPORTS = {
     "RunningCostEstimate": "sb3_polco.interpreter.cost_estimate",
@@ -36,12 +36,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'sb3_polco.interpreter' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    globals()[name] = value
-    return value
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 
 __all__ = sorted(_EXPORTS)

@@ -19,7 +19,7 @@ def agg_figure(size_px: tuple[int, int], dpi: int):
     """A matplotlib ``Figure`` of exactly ``size_px`` pixels when saved at ``dpi``, drawn by the Agg backend.
 
     The figure is attached to its own ``FigureCanvasAgg`` instead of going through pyplot, so nothing global
-    (the backend of an interactive session, pyplot's figure list) changes and the figure is freed with it.
+    (the backend of an interactive Python shell, pyplot's figure list) changes and the figure is freed with it.
 
     :param size_px: (width, height) in pixels
     :param dpi: dots per inch of the saved file

@@ -32,21 +32,8 @@ from sb3_polco.algos.common.costs import (
     read_costs,
     read_info_values,
 )
-from sb3_polco.algos.common.polco_support import PolcoSupportMixin
+from sb3_polco.algos.common.polco_support import PolcoSupportMixin, env_attribute, env_text_source
 from sb3_polco.algos.common.policies import policy_aliases
-
-
-def _texts_of(env) -> str | None:
-    """Where a Hazard World env's texts come from (``None`` for other envs)."""
-    from sb3_polco.text import describe_texts
-
-    if env is None:
-        return None
-    sampler = getattr(env, "sampler", None)  # HazardWorldVecEnv, through VecEnv wrappers
-    if sampler is None and isinstance(env, VecEnv) and env.has_attr("sampler"):
-        sampler = env.get_attr("sampler", indices=[0])[0]
-    source = getattr(sampler, "source", None)
-    return None if source is None else describe_texts(source)
 
 
 class CostTRPO(PolcoSupportMixin, TRPO):
@@ -182,19 +169,15 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         come from as ``env_texts`` (:func:`~sb3_polco.text.describe_texts`), saved with the model, so that loading
         code can refuse an env of another kind and warn about other texts; a model restored from a file keeps its
         own when no env is given or the env has none."""
-        kind = None
-        if env is not None:
-            kind = getattr(env, "kind", None)  # HazardWorldVecEnv, through VecEnv wrappers
-            # has_attr first: a SubprocVecEnv worker asked for a missing attribute dies.
-            if kind is None and isinstance(env, VecEnv) and env.has_attr("kind"):
-                kind = env.get_attr("kind", indices=[0])[0]
+        from sb3_polco.text import describe_texts
+
+        kind, source = env_attribute(env, "kind"), env_text_source(env)
         if isinstance(kind, str):
             self.env_kind = kind
         elif not hasattr(self, "env_kind"):
             self.env_kind = None
-        texts = _texts_of(env)
-        if texts is not None:
-            self.env_texts = texts
+        if source is not None:
+            self.env_texts = describe_texts(source)
         elif not hasattr(self, "env_texts"):
             self.env_texts = None
 
@@ -218,8 +201,7 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         tracker = getattr(self, "_ep_cost_tracker", None)
         if envs_reset or tracker is None or tracker.n_envs != self.n_envs:
-            self._ep_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
-            self._est_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
+            self._reset_cost_trackers()
             self._costs_are_estimated = False
         return result
 
@@ -234,6 +216,10 @@ class CostTRPO(PolcoSupportMixin, TRPO):
         self.set_random_seed(seed)
         self._last_obs = self.env.reset()
         self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
+        self._reset_cost_trackers()
+
+    def _reset_cost_trackers(self) -> None:
+        """New trackers of the true and of the estimated episode costs (no episode, no running cost)."""
         self._ep_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
         self._est_cost_tracker = EpisodeCostTracker(self.n_envs, self._stats_window_size)
 

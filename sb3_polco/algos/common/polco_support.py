@@ -41,6 +41,23 @@ def wrap_for_polco(env: VecEnv, interpreter) -> VecEnv:
     return PolcoVecEnv(env, interpreter)
 
 
+def env_attribute(env, name: str):
+    """An attribute of a Hazard World env (``kind``, ``sampler``, ...), or ``None``: from the env itself (a
+    ``HazardWorldVecEnv``, through VecEnv wrappers) or from its first sub-env (a ``DummyVecEnv`` / ``SubprocVecEnv``
+    of ``HazardWorldEnv``). ``has_attr`` is asked first: a SubprocVecEnv worker asked for a missing attribute dies."""
+    if env is None:
+        return None
+    value = getattr(env, name, None)
+    if value is None and isinstance(env, VecEnv) and env.has_attr(name):
+        value = env.get_attr(name, indices=[0])[0]
+    return value
+
+
+def env_text_source(env):
+    """The text source of a Hazard World env (``None`` for other envs)."""
+    return getattr(env_attribute(env, "sampler"), "source", None)
+
+
 class PolcoSupportMixin:
     """Mixin for :class:`~sb3_polco.algos.common.cost_trpo.CostTRPO` (before the SB3 base in the MRO)."""
 
@@ -82,12 +99,7 @@ class PolcoSupportMixin:
         progress bar; :mod:`sb3_polco.interpreter.cache`). Without an env that has texts, PolcoPolicy's own error."""
         from sb3_polco.interpreter.cache import default_interpreter_for
 
-        source = None
-        if self.env is not None:
-            sampler = getattr(self.env, "sampler", None)  # HazardWorldVecEnv, through VecEnv wrappers
-            if sampler is None and self.env.has_attr("sampler"):
-                sampler = self.env.get_attr("sampler", indices=[0])[0]
-            source = getattr(sampler, "source", None)
+        source = env_text_source(self.env)
         if source is None:
             return None
         log = print if self.verbose >= 1 else (lambda message: None)
