@@ -58,7 +58,7 @@ def main() -> None:
     from sb3_polco.runtime import configure_torch
 
     threads = configure_torch()
-    from sb3_polco.algos.pcpo.pcpo import POLICY_CHUNK_SIZE
+    from sb3_polco.algos.common.surrogates import POLICY_CHUNK_SIZE
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
     from sb3_polco.training import TrainSettings, build_model
 

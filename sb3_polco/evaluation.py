@@ -178,7 +178,6 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     :param with_oracle: also solve every episode exactly
     :param env_kwargs: ``split``, ``data_dir``, ``text_source``, ``keys``, ...
     """
-    from sb3_polco.algos.common.polco_support import is_polco_policy, wrap_for_polco
     from sb3_polco.envs.inspection import SlotView
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
 
@@ -191,7 +190,8 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     elif model == "oracle":
         model = OracleAgent(raw)
     policy = getattr(model, "policy", None)
-    env = wrap_for_polco(raw, policy.interpreter) if is_polco_policy(type(policy)) else raw
+    wrap = getattr(type(policy), "wrap_algorithm_env", None)  # PolcoPolicy steps through its PolcoVecEnv
+    env = wrap(raw, policy) if wrap is not None else raw
     obs = env.reset()
 
     def ceiling(i: int) -> float | None:

@@ -236,7 +236,7 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     """Run one training job; returns the evaluation summary (also written to ``OUT/eval.json``).
 
     ``unsafe_pickle``: open ``settings.trained_agent`` with cloudpickle (runs code from the file; see
-    :meth:`PCPO.load <sb3_polco.algos.common.polco_support.PolcoSupportMixin.load>`). ``callback``: an SB3 callback
+    :meth:`PCPO.load <sb3_polco.algos.common.cost_trpo.CostTRPO.load>`). ``callback``: an SB3 callback
     (or list) run beside the package's own during ``learn``. ``update_log``: a function that gets one line per
     policy update (steps, reward, cost, Δ_C, steps/s; :class:`~sb3_polco.algos.common.callbacks.UpdateLineCallback`)
     instead of the progress bar of ``learn``."""

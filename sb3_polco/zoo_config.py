@@ -37,14 +37,13 @@ import ast
 import inspect
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
 import yaml
 
-from sb3_polco.envs.constraint import KINDS
 from sb3_polco.envs.registration import kind_of
+from sb3_polco.interpreter.cache import PretrainedInterpreter
 from sb3_polco.training import ALGOS, POLICIES
 
 #: config file name (without ``.yml``) -> algorithm. The names are also the rl-zoo ``--algo`` names that
@@ -118,42 +117,6 @@ _ENV_ARGS: dict[str, tuple[str, Callable[[Any], bool]]] = {
 
 class ZooConfigError(ValueError):
     """A config file (or ``--hyperparams`` value) that cannot be used; the message names file, key, value and form."""
-
-
-@dataclass(frozen=True)
-class PretrainedInterpreter:
-    """The placeholder ``pretrained:<kind>[:<trajectories>]`` for ``policy_kwargs.interpreter``.
-
-    :param kind: constraint kind of the interpreter (must be the env's)
-    :param trajectories: Stage-1 random-policy trajectories (``None``: the launcher's default, paper 5,000)
-    """
-
-    kind: str
-    trajectories: int | None = None
-
-    PREFIX = "pretrained"
-    FORM = "pretrained:<kind> or pretrained:<kind>:<trajectories>, with <kind> one of " + ", ".join(KINDS)
-
-    @classmethod
-    def parse(cls, text: str) -> PretrainedInterpreter | None:
-        """The placeholder ``text`` stands for, ``None`` when it is not one (a file path); ``ValueError`` if malformed.
-
-        :param text: the value of ``policy_kwargs.interpreter``
-        """
-        head, *rest = text.split(":")
-        if head != cls.PREFIX:
-            return None
-        if len(rest) not in (1, 2) or rest[0] not in KINDS:
-            raise ValueError(f"expected {cls.FORM}")
-        trajectories = None
-        if len(rest) == 2:
-            if not rest[1].isdigit() or int(rest[1]) < 2:
-                raise ValueError(f"expected {cls.FORM}, with <trajectories> an integer >= 2")
-            trajectories = int(rest[1])
-        return cls(rest[0], trajectories)
-
-    def __str__(self) -> str:
-        return ":".join([self.PREFIX, self.kind, *([str(self.trajectories)] if self.trajectories else [])])
 
 
 class LinearSchedule:
@@ -407,7 +370,7 @@ def algo_parameters(algo: str) -> dict[str, inspect.Parameter]:
 
     params = inspect.signature(algorithm_class(algo).__init__).parameters
     return {name: p for name, p in params.items()
-            if name not in ("self", "policy", "policy_kwargs") and p.kind is p.POSITIONAL_OR_KEYWORD}
+            if name not in ("self", "policy", "policy_kwargs") and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
 
 
 def policy_parameters(policy: str) -> set[str]:
@@ -536,6 +499,9 @@ def _check_key(check: _Checker, key: str, value: Any, params: dict, out: dict, f
         raise check.fail(key, value, "nothing: it needs a Python class, which a config file cannot give")
     elif key in params:
         out["algo_kwargs"][key] = _check_algo_value(check, key, value, params[key])
+    elif owners := [name for name in ALGOS if key in algo_parameters(name)]:
+        raise check.fail(key, value, f"nothing: an argument of {' and '.join(owners)} only, not of the algorithm "
+                                     "chosen (pick the config file of that algorithm)")
     else:
         allowed = [*ZOO_KEYS, *(name for name in params if name not in _SET_BY_LAUNCHER and name not in _PYTHON_OBJECTS)]
         raise check.fail(key, value, f"a known key: {', '.join(allowed)}")

@@ -15,6 +15,7 @@ import sb3_polco.algos.pcpo.pcpo as pcpo_module
 from sb3_polco.algos import PCPO
 from sb3_polco.algos.common.buffers import index_observations
 from sb3_polco.algos.common.projection import PCPOStep
+from sb3_polco.algos.common.surrogates import Surrogates, policy_chunks
 from sb3_polco.algos.common.testing_envs import RiskyBanditEnv
 
 HORIZON = 10  # episode length: a per-step `a` is 10x too small against a per-episode `b`
@@ -100,12 +101,12 @@ def test_the_line_search_rejects_a_cost_increase_when_infeasible(monkeypatch):
 
     data = next(iter(model.rollout_buffer.get(batch_size=None)))
     actions = data.actions.long().flatten()
-    chunks = pcpo_module._chunks(len(actions))
+    chunks = policy_chunks(len(actions))
     with th.no_grad():
         old = [model.policy.get_distribution(index_observations(data.observations, c)) for c in chunks]
     lengths = [episode.length for episode in model._ep_cost_tracker.rollout_episodes]
     centred = data.cost_advantages - data.cost_advantages.mean()
-    surrogates = pcpo_module._Surrogates(data, actions, data.advantages, centred, float(np.mean(lengths)), chunks)
+    surrogates = Surrogates(data, actions, data.advantages, centred, float(np.mean(lengths)), chunks)
     accepted, kl, _ = model._line_search(actor_params, direction, seen["b"], surrogates, old)
     assert not accepted and kl == 0.0
     assert th.equal(parameters_to_vector(actor_params), seen["theta"])  # the old policy is kept

@@ -270,11 +270,11 @@ def test_critics_fit_beside_the_policy_step_with_the_same_result(monkeypatch):
 
 def test_policy_step_in_chunks_equals_one_pass(monkeypatch):
     """The gradients and line search go over the batch in chunks; the update is that of one pass (to rounding)."""
-    import sb3_polco.algos.pcpo.pcpo as pcpo_module
+    from sb3_polco.algos.common import surrogates
 
     whole = _polco_model()
     whole.learn(128)
-    monkeypatch.setattr(pcpo_module._chunks, "__defaults__", (24,))  # 128 states: chunks of 24, ..., 8
+    monkeypatch.setattr(surrogates.policy_chunks, "__defaults__", (24,))  # 128 states: chunks of 24, ..., 8
     chunked = _polco_model()
     chunked.learn(128)
     for got, expected in zip(chunked.policy.parameters(), whole.policy.parameters()):

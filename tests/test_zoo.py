@@ -127,8 +127,11 @@ def test_options_given_override_the_file(tmp_path):
     from_file = _settings("--config", conf, "--env", "HazardWorld-Sequential-v0")
     assert (from_file.n_envs, from_file.timesteps, from_file.algo_kwargs["n_steps"]) == (50, 1_000_000, 200)
     given = _settings("--config", conf, "--env", "HazardWorld-Sequential-v0", "--n-envs", "4", "--timesteps", "64",
-                      "--seed", "3", "--algo", "trpo", "--hyperparams", "target_kl:0.02", "learning_rate:lin_1e-3")
-    assert (given.n_envs, given.timesteps, given.seed, given.algo) == (4, 64, 3, "trpo")
+                      "--seed", "3", "--algo", "pcpo", "--hyperparams", "target_kl:0.02", "learning_rate:lin_1e-3")
+    assert (given.n_envs, given.timesteps, given.seed, given.algo) == (4, 64, 3, "pcpo")
+    # PCPO's own arguments are no TRPO arguments: another --algo needs its own file.
+    with pytest.raises(ZooConfigError, match=r"projection='kl'.*an argument of pcpo only"):
+        _settings("--config", conf, "--env", "HazardWorld-Sequential-v0", "--algo", "trpo")
     assert given.algo_kwargs["target_kl"] == 0.02 and given.algo_kwargs["learning_rate"] == LinearSchedule(1e-3)
     assert _settings("--config", conf, "--ground-truth").ground_truth is True
     interpreter = tmp_path / "i.pt"

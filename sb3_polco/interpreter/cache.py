@@ -11,10 +11,49 @@ import hashlib
 import json
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+
+from sb3_polco.envs.constraint import KINDS
 
 #: Stage-1 budget when none is given (paper: 5,000 random trajectories)
 DEFAULT_TRAJECTORIES = 5000
+
+
+@dataclass(frozen=True)
+class PretrainedInterpreter:
+    """The placeholder ``pretrained:<kind>[:<trajectories>]`` for ``policy_kwargs.interpreter``.
+
+    :param kind: constraint kind of the interpreter (must be the env's)
+    :param trajectories: Stage-1 random-policy trajectories (``None``: the launcher's default, paper 5,000)
+    """
+
+    kind: str
+    trajectories: int | None = None
+
+    PREFIX = "pretrained"
+    FORM = "pretrained:<kind> or pretrained:<kind>:<trajectories>, with <kind> one of " + ", ".join(KINDS)
+
+    @classmethod
+    def parse(cls, text: str) -> PretrainedInterpreter | None:
+        """The placeholder ``text`` stands for, ``None`` when it is not one (a file path); ``ValueError`` if malformed.
+
+        :param text: the value of ``policy_kwargs.interpreter``
+        """
+        head, *rest = text.split(":")
+        if head != cls.PREFIX:
+            return None
+        if len(rest) not in (1, 2) or rest[0] not in KINDS:
+            raise ValueError(f"expected {cls.FORM}")
+        trajectories = None
+        if len(rest) == 2:
+            if not rest[1].isdigit() or int(rest[1]) < 2:
+                raise ValueError(f"expected {cls.FORM}, with <trajectories> an integer >= 2")
+            trajectories = int(rest[1])
+        return cls(rest[0], trajectories)
+
+    def __str__(self) -> str:
+        return ":".join([self.PREFIX, self.kind, *([str(self.trajectories)] if self.trajectories else [])])
 
 
 def cache_dir() -> Path:

@@ -123,13 +123,13 @@ class ModelActor:
     """
 
     def __init__(self, model, deterministic: bool = False, seed: int = 0):
-        from sb3_polco.algos.common.polco_support import is_polco_policy
+        from sb3_polco.policies import PolcoPolicy
         from sb3_polco.policies.polco_vec_env import InterpreterTracker
 
         self.model = model
         self.deterministic = deterministic
         policy = model.policy
-        self.tracker = InterpreterTracker(policy.interpreter) if is_polco_policy(type(policy)) else None
+        self.tracker = InterpreterTracker(policy.interpreter) if isinstance(policy, PolcoPolicy) else None
         model.set_random_seed(seed)
 
     def act(self, obs: dict, info: dict, start: bool, last_action: int | None, cost: float) -> int:

@@ -7,17 +7,22 @@ sb3-contrib's TRPO and SB3's PPO alike.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_polco.algos.common.env_info import env_text_source
 from sb3_polco.algos.common.policies import CostMultiInputActorCriticPolicy
+from sb3_polco.interpreter import cache
 from sb3_polco.interpreter.io import load_interpreter
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
 from sb3_polco.policies.extractors import ConstraintFusionExtractor, PolcoFeaturesExtractor
-from sb3_polco.policies.polco_vec_env import MASK_KEY, InterpreterTracker
+from sb3_polco.policies.polco_vec_env import MASK_KEY, InterpreterTracker, wrap_for_polco
 from sb3_polco.text import Vocabulary
 
 InterpreterLike = str | os.PathLike | ConstraintInterpreter | dict | None
@@ -43,6 +48,16 @@ def interpreter_spec(interpreter: ConstraintInterpreter | None) -> dict | None:
     if interpreter is None:
         return None
     return {"config": interpreter.config.to_dict(), "vocabulary": interpreter.vocabulary.to_dict()}
+
+
+def _default_interpreter(model, trajectories: int) -> ConstraintInterpreter | None:
+    """No interpreter given: the cached pre-trained one for the env's texts (Stage 1 on first use, with a progress
+    bar). Without an env that has texts, ``None`` (then PolcoPolicy's own error)."""
+    source = env_text_source(model.env)
+    if source is None:
+        return None
+    log = print if model.verbose >= 1 else (lambda message: None)
+    return cache.default_interpreter_for(source, trajectories, progress=True, log=log)
 
 
 class PolcoPolicy(CostMultiInputActorCriticPolicy):
@@ -113,6 +128,42 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
         if pretrained is not None:
             module.load_state_dict(pretrained)
+
+    @classmethod
+    @contextmanager
+    def algorithm_setup(cls, model) -> Iterator[None]:
+        """What PCPO, TRPO and FPO do around building this policy (``CostTRPO._setup_model`` calls it): resolve the
+        interpreter (a file, a module, the saved spec, ``"pretrained:<kind>[:<trajectories>]"``, or with none the
+        cached pre-trained one for the env's texts, :mod:`sb3_polco.interpreter.cache`); wrap the env in
+        :class:`~sb3_polco.policies.PolcoVecEnv` (and a ``VecMonitor`` first when nothing records episodes);
+        train on the interpreter's estimated cost and ĥ_C (``info["estimated_cost"]``,
+        ``info["estimated_cost_limit"]``) unless other keys were given, since the agent does not know C; and keep
+        only the interpreter's architecture (config and vocabulary) in ``policy_kwargs``, so a saved zip holds
+        everything and ``load`` needs no interpreter file."""
+        spec = model.policy_kwargs.get("interpreter")
+        placeholder = cache.PretrainedInterpreter.parse(spec) if isinstance(spec, str) else None
+        if placeholder is not None:
+            interpreter = _default_interpreter(model, placeholder.trajectories or cache.DEFAULT_TRAJECTORIES)
+            if interpreter is not None and interpreter.kind != placeholder.kind:
+                raise ValueError(f"interpreter={spec!r}: the env's texts are {interpreter.kind} constraints")
+        else:
+            interpreter = resolve_interpreter(spec)
+        if interpreter is None and not model.policy_kwargs.get("ground_truth", False):
+            interpreter = _default_interpreter(model, cache.DEFAULT_TRAJECTORIES)
+        if model.env is not None:
+            model.env = wrap_for_polco(model.env, interpreter)
+            model.observation_space = model.env.observation_space
+        if interpreter is not None:
+            model.estimated_cost_info_key = model.estimated_cost_info_key or "estimated_cost"
+            model.estimated_cost_limit_info_key = model.estimated_cost_limit_info_key or "estimated_cost_limit"
+        model.policy_kwargs = {**model.policy_kwargs, "interpreter": interpreter}
+        yield
+        model.policy_kwargs = {**model.policy_kwargs, "interpreter": interpreter_spec(model.policy.interpreter)}
+
+    @staticmethod
+    def wrap_algorithm_env(env: VecEnv, policy: PolcoPolicy) -> VecEnv:
+        """The env ``set_env`` and ``load`` give the algorithm: wrapped with the policy's own interpreter."""
+        return wrap_for_polco(env, policy.interpreter)
 
     @property
     def interpreter(self) -> ConstraintInterpreter | None:

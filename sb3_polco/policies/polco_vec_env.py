@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, is_vecenv_wrapped
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from sb3_polco.envs.constants import EMPTY, MAX_EPISODE_STEPS, MAX_OBJECT_ID, VIEW_SIZE
@@ -269,3 +270,13 @@ class PolcoVecEnv(VecEnvWrapper):
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         return self.venv.get_attr(attr_name, indices)
+
+
+def wrap_for_polco(env: VecEnv, interpreter: ConstraintInterpreter | None) -> VecEnv:
+    """``env`` as :class:`~sb3_polco.policies.PolcoPolicy` needs it (unchanged if it already is): in a
+    ``VecMonitor`` first when nothing records episode statistics, then in :class:`PolcoVecEnv`."""
+    if is_vecenv_wrapped(env, PolcoVecEnv):
+        return env
+    if not is_vecenv_wrapped(env, VecMonitor) and not any(env.env_is_wrapped(Monitor)):
+        env = VecMonitor(env)
+    return PolcoVecEnv(env, interpreter)

@@ -1,25 +1,28 @@
-"""Actor-critic policies with a cost value head, for PCPO and FPO.
+"""Actor-critic policies with a cost value head, for PCPO, TRPO and FPO.
 
 The cost head ``cost_value_net`` is a linear layer on the same latent value features as SB3's ``value_net`` (the
 output of ``mlp_extractor.forward_critic``), so it works with any features extractor. Its name contains "value",
 and it does not influence the action distribution, so TRPO-style actor-gradient code leaves it alone.
 
 To use a custom policy with PCPO, subclass :class:`CostActorCriticPolicy` (or put :class:`CostValueMixin` in front of
-an ``ActorCriticPolicy`` subclass) and register a name in :data:`policy_aliases` (shared by PCPO and FPO)::
+an ``ActorCriticPolicy`` subclass) and register a name in :data:`policy_aliases` (shared by PCPO, TRPO and FPO)::
 
     from sb3_polco.algos.pcpo.policies import policy_aliases
-    policy_aliases["PolcoPolicy"] = PolcoPolicy  # then PCPO("PolcoPolicy", env)
+    policy_aliases["MyPolicy"] = MyPolicy  # then PCPO("MyPolicy", env)
 
 (Defined here, in ``common``, because the shared base class needs them; ``sb3_polco.algos.pcpo.policies`` is the
 public, sb3-contrib style module.)
 """
 
+import importlib
 from functools import partial
 
 import torch as th
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, BasePolicy, MultiInputActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
+
+from sb3_polco.entry_points import POLICY_ENTRY_POINTS
 
 
 class CostValueMixin:
@@ -112,21 +115,19 @@ MlpPolicy = CostActorCriticPolicy
 CnnPolicy = CostActorCriticCnnPolicy
 MultiInputPolicy = CostMultiInputActorCriticPolicy
 
-#: Policy names accepted by PCPO and FPO (shared by both; add entries to register custom policies).
-class PolicyAliases(dict):
-    """SB3's name -> policy class table, in which the POLCO policies (``"PolcoPolicy"``, ``"CFPolicy"``) resolve on
-    first use: the algorithms need not import the interpreter to be imported, and ``PCPO("PolcoPolicy", env)`` works
-    whichever module the user imported first. SB3 looks a name up with ``in`` then ``[]``; both know these names."""
 
-    LAZY = {"PolcoPolicy": ("sb3_polco.policies.polco_policy", "PolcoPolicy"),
-            "CFPolicy": ("sb3_polco.policies.polco_policy", "ConstraintFusionPolicy")}
+class PolicyAliases(dict):
+    """SB3's name -> policy class table of the algorithms, in which the names of
+    :data:`~sb3_polco.entry_points.POLICY_ENTRY_POINTS` (``"PolcoPolicy"``, ``"CFPolicy"``) resolve on first use:
+    the algorithms need not import the policies to be imported. SB3 looks a name up with ``in`` then ``[]``; both
+    know these names."""
+
+    LAZY = POLICY_ENTRY_POINTS
 
     def __missing__(self, name: str) -> type[BasePolicy]:
         if name not in self.LAZY:
             raise KeyError(name)
-        import importlib
-
-        module, attribute = self.LAZY[name]
+        module, attribute = self.LAZY[name].split(":")
         self[name] = policy = getattr(importlib.import_module(module), attribute)
         return policy
 
@@ -146,4 +147,5 @@ class PolicyAliases(dict):
         return sorted({*self.keys(), *self.LAZY})
 
 
+#: Policy names accepted by PCPO, TRPO and FPO (add entries to register custom policies).
 policy_aliases: PolicyAliases = PolicyAliases(MlpPolicy=MlpPolicy, CnnPolicy=CnnPolicy, MultiInputPolicy=MultiInputPolicy)
