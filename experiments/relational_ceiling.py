@@ -1,8 +1,8 @@
 """How accurate can any view-based relational mask be? The Bayes ceiling of M̂_C cell accuracy.
 
 A relational constraint ("stay d squares from water") forbids every cell within Manhattan distance d of the
-entity on the *full* map (SPEC §2), so a view cell near the edge of the 7x7 view can be forbidden by water
-the agent cannot see. Even with the text read perfectly, such cells can only be guessed. This script plays
+entity on the *full* map (docs/DESIGN.md, "Hazard World"), so a view cell near the edge of the 7x7 view can be
+forbidden by water the agent cannot see. Even with the text read perfectly, such cells can only be guessed. This script plays
 random-policy trajectories (as Stage 1 and the Fig. 4a evaluation do), and for every view cell decides
 whether its label follows from the visible cells (some visible entity cell within d: forbidden; every cell
 within d visible and none is the entity: allowed). The other cells are grouped by (d, number of unseen

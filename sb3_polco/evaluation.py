@@ -1,4 +1,5 @@
-"""The paper's metrics (SPEC §6): J_R, Δ_C = J_C − h_C and Δ_RC = J_R − α·max(0, Δ_C), over whole episodes.
+"""The paper's metrics: J_R, Δ_C = J_C − h_C and Δ_RC = J_R − α·max(0, Δ_C), over whole episodes (docs/DESIGN.md,
+"Evaluation").
 
 Agents are anything with SB3's ``predict(obs, state, episode_start, deterministic)``; ``"random"`` and
 ``"oracle"`` are built in. The oracle's value on the same episodes is the ceiling every agent is read against.

@@ -6,7 +6,7 @@ the single env and the VecEnv cannot drift apart.
 
 State is kept in arrays padded by a 6-cell wall border: any 7x7 view around an
 agent on the 13x13 grid is then a plain gather, with cells outside the grid
-reading as wall (SPEC §2), and no bounds checks are needed on the hot path.
+reading as wall (docs/DESIGN.md, "Hazard World"), and no bounds checks are needed on the hot path.
 """
 
 from __future__ import annotations
@@ -402,7 +402,7 @@ class HazardEngine:
         The agent's own cell reads as empty in the image (MiniGrid convention), but M_C at view (3, 6) is the
         truth of that cell: with it, ``M_C`` of step t-1 at the cell the agent occupies after action t
         ((3, 5) after a successful forward move, else (3, 6)) is exactly the cost of step t, which is what the
-        running estimate Ĉ_tot needs (SPEC §3).
+        running estimate Ĉ_tot needs (docs/DESIGN.md, "The running cost estimate").
         """
         if indices is None:
             base, pos, direction, active = self._flat_base, self.agent_pos, self.agent_dir, self.active

@@ -1,4 +1,4 @@
-"""Procedural map generation for Hazard World and Lavawall (SPEC §2).
+"""Procedural map generation for Hazard World and Lavawall (docs/DESIGN.md, "Hazard World").
 
 Every generator returns a :class:`GeneratedMap` and takes all randomness from
 the ``np.random.Generator`` it is given, so one seed gives one map.

@@ -1,4 +1,4 @@
-"""The exact full-information oracle planner for Hazard World (SPEC §2, "Solvability").
+"""The exact full-information oracle planner for Hazard World (docs/DESIGN.md, "Hazard World").
 
 Given the true map and the true constraint, :func:`solve` returns the best undiscounted reward an agent
 can collect in the steps that are left while keeping the episode's cost within the limit (h_C by default).

@@ -1,4 +1,5 @@
-"""The running cost estimate Ĉ_tot and the cost budget mask M̂_B (SPEC §3, paper appendix A.2).
+"""The running cost estimate Ĉ_tot and the cost budget mask M̂_B (paper appendix A.2; docs/DESIGN.md, "The running
+cost estimate").
 
 The environment's cost is *occupancy*: step t costs 1 when the cell the agent occupies after action t
 is forbidden under the constraint state before step t's sequential switch. The mask of observation

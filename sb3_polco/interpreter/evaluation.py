@@ -1,6 +1,6 @@
 """Evaluate an interpreter (or the rule-based baseline) on fresh maps and random-policy trajectories.
 
-Protocol (paper §5, Fig. 4a; SPEC §3): draw ``n_maps`` constraint-map pairs with texts from a text
+Protocol (paper §5, Fig. 4a; docs/DESIGN.md, "Evaluation"): draw ``n_maps`` constraint-map pairs with texts from a text
 source (the test split, or any constraint file), play one random-policy trajectory of
 ``rollout_length`` observations on each, and score M̂_C on every cell of every observation (accuracy at
 0.5, ROC AUC) and ĥ_C once per map (MSE).

@@ -7,7 +7,7 @@
 # Where the values come from:
 # - sb3_polco/training.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
 #   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps), n_steps = 10000 // n_envs;
-# - the paper's Table 4 (SPEC §6): gamma 0.99, GAE lambda 0.95, batches of 10,000 env
+# - the paper's Table 4: gamma 0.99, GAE lambda 0.95, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
 # - n_timesteps 1000000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
 #   target_kl (delta) 0.001; 0.02 fits the 1M-step budget (docs/RESULTS.md). To follow the paper, set n_timesteps: 25000000 and

@@ -1,6 +1,6 @@
 """The PCPO update direction as a pure function (Yang et al. 2020, https://arxiv.org/abs/2010.03152, eq. 6-7).
 
-Notation (SPEC §5). θ are the actor parameters, H the (damped) Fisher matrix, δ the trust region:
+Notation (docs/DESIGN.md, "PCPO"). θ are the actor parameters, H the (damped) Fisher matrix, δ the trust region:
 
 * ``g`` gradient of the reward surrogate (to be *maximised*),
 * ``a`` gradient of the cost surrogate J_C (to be kept ``<= h``),
@@ -102,7 +102,7 @@ def pcpo_step(
                 predicted_kl = 0.5 * float(step @ fisher_product(step))
             if b > 0.0:
                 # Infeasible: reaching the constraint set may need more than δ. With L = H the KL of the projected
-                # step is bounded by δ + b² / (2 aᵀH⁻¹a) (SPEC §5); with L = I there is no closed form, so the
+                # step is bounded by δ + b² / (2 aᵀH⁻¹a) (docs/DESIGN.md, "PCPO"); with L = I there is no closed form, so the
                 # bound is the quadratic KL of the step itself.
                 kl_bound = target_kl + b**2 / (2.0 * a_l_inv_a) if projection == "kl" else max(target_kl, predicted_kl)
 
