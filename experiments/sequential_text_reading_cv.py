@@ -39,7 +39,6 @@ ENTITIES = ("lava", "grass", "water")
 VARIANTS = {
     "lstm-max": {"pooling": "max"},
     "lstm-last": {"pooling": "last"},
-    "bilstm-max": {"pooling": "max", "bidirectional": True},
 }
 
 

@@ -8,8 +8,7 @@ A memory that ignores the text gives the same probabilities for every text and i
     python experiments/sequential_trigger_probe.py runs/interp_visited/sequential-visited.pt \
         --data-dir ../shared/hazardworld [--show 10]
 
-Works for the latched memories: ``memory_inputs="latch"`` (an MLP of the own cell's one-hot type and the text,
-judged at every step) and ``"visited"`` (one logit per type read from the text).
+The memory reads one trigger logit per object type from the text (``SequentialMaskModule.trigger_logits``).
 """
 
 from __future__ import annotations

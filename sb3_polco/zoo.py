@@ -57,7 +57,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_polco.interpreter.cache import DEFAULT_TRAJECTORIES, cache_dir, pretrained_interpreter
 from sb3_polco.zoo_config import (
@@ -126,6 +128,69 @@ def cost_aware(argv: list[str]):
         yield True
     finally:
         exp_manager.EvalCallback, env_util.Monitor = saved
+
+
+class EpisodeCostReport(VecEnvWrapper):
+    """A VecEnv wrapper for rl-zoo's ``enjoy``: sums ``info["cost"]`` per episode beside the rewards enjoy counts,
+    prints each episode's cost and limit where enjoy prints its reward (one env, ``--verbose`` > 0), and when enjoy
+    closes the env, J_C, Δ_C = J_C − h_C and the share of violating episodes (after enjoy's "Mean reward")."""
+
+    def __init__(self, venv: VecEnv, verbose: int = 1):
+        super().__init__(venv)
+        self.verbose = verbose
+        self.running = np.zeros(venv.num_envs)
+        self.costs: list[float] = []
+        self.excess: list[float] = []
+
+    def reset(self):
+        self.running[:] = 0.0
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.running += [float(info.get("cost", 0.0)) for info in infos]
+        for i in np.flatnonzero(dones):
+            limit = float(infos[i].get("cost_limit", 0.0))
+            self.costs.append(float(self.running[i]))
+            self.excess.append(self.running[i] - limit)
+            if self.verbose > 0 and self.num_envs == 1:
+                print(f"Episode Cost: {self.running[i]:.2f} (limit {limit:g})")
+            self.running[i] = 0.0
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        if self.verbose > 0 and self.costs:
+            excess = np.asarray(self.excess)
+            print(f"Mean cost (J_C): {np.mean(self.costs):.2f} +/- {np.std(self.costs):.2f}; "
+                  f"Delta_C (J_C - h_C): {excess.mean():+.2f}; violating episodes: {np.mean(excess > 0):.0%}")
+        self.venv.close()
+
+
+@contextlib.contextmanager
+def enjoy_with_costs(argv: list[str]):
+    """While rl-zoo's ``enjoy`` plays a Hazard World env: its env reports the episode costs
+    (:class:`EpisodeCostReport`); rl-zoo's ``create_test_env`` is put back on exit."""
+    from rl_zoo3 import enjoy as enjoy_module
+
+    from sb3_polco.envs.registration import ENV_IDS
+
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("--verbose", type=int, default=1)
+    known, _ = parser.parse_known_args(argv)
+    if known.env not in ENV_IDS:
+        yield
+        return
+    create = enjoy_module.create_test_env
+
+    def create_test_env(*args, **kwargs):
+        return EpisodeCostReport(create(*args, **kwargs), verbose=known.verbose)
+
+    enjoy_module.create_test_env = create_test_env
+    try:
+        yield
+    finally:
+        enjoy_module.create_test_env = create
 
 
 def _pre_parse(argv: list[str]) -> argparse.Namespace:
@@ -253,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     optimize = any(arg in ("-optimize", "--optimize-hyperparameters") for arg in rest)
     with contextlib.ExitStack() as stack:
+        if command == "enjoy":
+            stack.enter_context(enjoy_with_costs(rest))
         if command == "train" and stack.enter_context(cost_aware(rest)) and optimize:
             from sb3_polco.zoo_tuning import register_tuning
 

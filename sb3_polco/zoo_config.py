@@ -93,7 +93,7 @@ _CLASS_KWARGS = {"activation_fn": lambda: __import__("torch").nn.Module,
                  "optimizer_class": lambda: __import__("torch").optim.Optimizer}
 
 #: ``policy_kwargs`` names of ``PolcoPolicy`` only
-_POLCO_ONLY = ("interpreter", "ground_truth", "freeze_interpreter", "use_mask", "use_budget_mask",
+_POLCO_ONLY = ("interpreter", "ground_truth", "use_mask", "use_budget_mask",
                "use_threshold_embedding")
 
 

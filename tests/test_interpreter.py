@@ -13,16 +13,19 @@ from sb3_polco.envs.constants import EMPTY, FORWARD, GRASS, LAVA, MAX_OBJECT_ID,
 from sb3_polco.interpreter import (
     ConstraintInterpreter,
     DictTextSource,
+    InterpreterConfig,
     InterpreterFileError,
     PretrainSettings,
     default_config,
     load_interpreter,
     pretrain,
     save_interpreter,
+    stage1,
 )
 from sb3_polco.interpreter.dataset import collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
 from sb3_polco.interpreter.metrics import interpreter_metrics
+from sb3_polco.interpreter.model import OlderInterpreterError
 from sb3_polco.interpreter.text_source import use_text_source
 from sb3_polco.text import HashingTokenizer, SyntheticTextSource, Vocabulary
 
@@ -58,12 +61,10 @@ def test_shapes_and_step_api(kind):
     assert mask.shape == (3, 7, 7) and isinstance(h, float)
 
 
-@pytest.mark.parametrize("memory_inputs", ["cells", "latch", "visited"])
-def test_step_api_matches_sequence_forward(memory_inputs):
+def test_step_api_matches_sequence_forward():
     """Stepping env by env (with memory) gives the masks of one pass over the whole sequence."""
     torch.manual_seed(0)
-    config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
-    model = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()
+    model = ConstraintInterpreter(InterpreterConfig("sequential"), Vocabulary.build(TEXTS)).eval()
     data = collect_rollouts("sequential", SyntheticTextSource("sequential"), 4, 30, seed=0)
     probs, cost_pred = predict_rollouts(model, data)
     state = None
@@ -78,35 +79,26 @@ def test_step_api_matches_sequence_forward(memory_inputs):
     np.testing.assert_allclose(state.cost_limit.numpy(), cost_pred, atol=1e-6)
 
 
-def _hand_set_latch(memory_inputs, trigger_probability):
+def _hand_set_memory(trigger_probability):
     """A sequential mask module whose trigger probabilities per own-cell type are ``trigger_probability`` (others
     ~0), whatever the text, with the mode fixed to "after"."""
-    config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
-    module = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).mask_module.eval()
+    module = ConstraintInterpreter(InterpreterConfig("sequential"), Vocabulary.build(TEXTS)).mask_module.eval()
     logits = torch.full((MAX_OBJECT_ID + 1,), -20.0)
     for cell, p in trigger_probability.items():
         logits[cell] = float(np.log(p / (1 - p)))
     with torch.no_grad():
-        if memory_inputs == "latch":  # an MLP of [one-hot own type, text]: make it linear in the type
-            linear = torch.nn.Linear(module.trigger[0].in_features, 1)
-            linear.weight.zero_()
-            linear.bias.zero_()
-            linear.weight[0, : MAX_OBJECT_ID + 1] = logits
-            module.trigger = linear
-        else:  # one logit per type, read from the text
-            module.trigger.weight.zero_()
-            module.trigger.bias.copy_(logits)
+        module.trigger.weight.zero_()  # one logit per type, read from the text
+        module.trigger.bias.copy_(logits)
         module.mode_head.weight.zero_()
         module.mode_head.bias.fill_(20.0)
     return module
 
 
-@pytest.mark.parametrize("memory_inputs", ["latch", "visited"])
-def test_latched_memories_on_a_hand_built_trajectory(memory_inputs):
+def test_the_memory_on_a_hand_built_trajectory():
     """The agent stands on water for 6 steps (P(water triggers) = 0.1), then on grass (the trigger), then a new
-    episode starts. "visited" judges water once: P(active) stays 0.1 however long it stays; "latch" judges
-    every step, so P(active) grows to 1 - 0.9^6. Both switch on at the trigger and reset with the episode."""
-    module = _hand_set_latch(memory_inputs, {WATER: 0.1, GRASS: 1 - 1e-6})
+    episode starts. Water is judged once: P(active) stays 0.1 however long it stays (not 1 − 0.9^k, as when each
+    step is judged afresh); the memory switches on at the trigger and resets with the episode."""
+    module = _hand_set_memory({WATER: 0.1, GRASS: 1 - 1e-6})
     own = [EMPTY] + [WATER] * 6 + [GRASS, EMPTY, EMPTY, WATER]
     types = torch.full((len(own), 1, 7, 7), EMPTY, dtype=torch.long)
     types[:, 0, 3, 6] = torch.tensor(own)
@@ -116,8 +108,7 @@ def test_latched_memories_on_a_hand_built_trajectory(memory_inputs):
     with torch.no_grad():
         _, _, active = module(types, text, episode_starts=starts, return_active=True)
     p_active = torch.sigmoid(active[:, 0]).numpy()
-    on_water = np.array([1 - 0.9 ** k for k in range(1, 7)]) if memory_inputs == "latch" else np.full(6, 0.1)
-    np.testing.assert_allclose(p_active[1:7], on_water, rtol=1e-4)
+    np.testing.assert_allclose(p_active[1:7], np.full(6, 0.1), rtol=1e-4)
     assert p_active[0] < 1e-5 and p_active[7] > 0.999 and p_active[8] > 0.999  # the latch holds after the trigger
     assert p_active[9] < 1e-5 and p_active[10] == pytest.approx(0.1, rel=1e-4)  # reset by the episode start
     # Stepping with the returned memory continues the sequence exactly.
@@ -128,7 +119,7 @@ def test_latched_memories_on_a_hand_built_trajectory(memory_inputs):
 
 
 def test_visited_memory_needs_a_bit_per_type():
-    config = dataclasses.replace(default_config("sequential"), memory_inputs="visited", memory_dim=8)
+    config = InterpreterConfig("sequential", memory_dim=8)
     with pytest.raises(ValueError, match="memory_dim must be >= 13, got 8"):
         ConstraintInterpreter(config, Vocabulary.build(TEXTS))
 
@@ -148,24 +139,44 @@ def test_save_load_round_trip(tmp_path):
     assert loaded.info == {"note": "x"}
 
 
-@pytest.mark.parametrize("memory_inputs", ["latch", "visited", "cells"])
-def test_sequential_memory_variants_round_trip(tmp_path, memory_inputs):
-    """Both memory architectures save and load; a file saved before ``memory_inputs`` existed (no such config
-    field) loads as the older "cells" memory, and the step API matches the sequence forward for both."""
+@pytest.mark.parametrize("kind", ["sequential", "relational"])
+def test_the_dataclass_defaults_are_the_adopted_model(tmp_path, kind):
+    """``InterpreterConfig(kind)`` is the adopted model; a file made before the config version (the version-1
+    adopted config, with its ``memory_inputs`` field) still loads and steps alike."""
     torch.manual_seed(0)
-    config = dataclasses.replace(default_config("sequential"), memory_inputs=memory_inputs)
+    config = InterpreterConfig(kind)
+    assert config == default_config(kind)
+    if kind == "relational":
+        assert (config.kernel_sizes, config.conv_activation) == ([1, 3, 3, 3], "leaky_relu")
     model = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()
     path = save_interpreter(model, tmp_path / "s.pt")
-    if memory_inputs == "cells":  # as an older file: without the field
-        payload = torch.load(path, weights_only=True)
-        del payload["config"]["memory_inputs"]
-        torch.save(payload, path)
-    loaded = load_interpreter(path, kind="sequential")
-    assert loaded.config.memory_inputs == memory_inputs
-    assert hasattr(loaded.mask_module, "trigger") == (memory_inputs != "cells")
+    payload = torch.load(path, weights_only=True)
+    del payload["config"]["version"]
+    payload["config"]["memory_inputs"] = "visited"
+    torch.save(payload, path)
+    loaded = load_interpreter(path, kind=kind)
     obs = _obs(6, np.random.default_rng(2))
     a, b = model.step(None, obs), loaded.step(None, obs)
     assert torch.equal(a.mask, b.mask) and a.text.shape == (6, model.mask_module.text_size)
+
+
+@pytest.mark.parametrize(("kind", "change", "named"), [
+    ("sequential", {"memory_inputs": "cells"}, "the sequential memory 'cells'"),
+    ("sequential", {"memory_inputs": "latch"}, "the sequential memory 'latch'"),
+    ("sequential", {}, "the sequential memory 'cells'"),  # saved before the field existed
+    ("relational", {"conv_activation": "relu"}, "ReLU"),
+])
+def test_a_replaced_variant_is_made_by_an_older_version(tmp_path, kind, change, named):
+    model = ConstraintInterpreter(InterpreterConfig(kind), Vocabulary.build(TEXTS))
+    path = save_interpreter(model, tmp_path / "old.pt")
+    payload = torch.load(path, weights_only=True)
+    del payload["config"]["version"]
+    payload["config"].update(change)
+    torch.save(payload, path)
+    with pytest.raises(InterpreterFileError, match=f"made by an older version of sb3_polco .*{named}"):
+        load_interpreter(path)
+    with pytest.raises(OlderInterpreterError, match="pre-train it again"):
+        InterpreterConfig.from_dict(payload["config"])
 
 
 def test_load_errors(tmp_path):
@@ -221,7 +232,7 @@ def test_dict_text_source(tmp_path):
         DictTextSource.from_file(bad, "budgetary")
 
 
-def _tiny_run(shuffle):
+def _tiny_run(shuffle, monkeypatch):
     settings = PretrainSettings(
         "budgetary",
         trajectories=400,
@@ -231,20 +242,33 @@ def _tiny_run(shuffle):
         steps_per_trajectory=16,
         seed=0,
         threads=1,
-        shuffle_labels=shuffle,
     )
+    if shuffle:
+        # Pair each fitting trajectory's views with another trajectory's masks and budget (the validation
+        # rollouts, drawn with another seed, keep theirs): nothing is left to learn but position priors.
+        collect = stage1.collect_rollouts
+
+        def shuffled(kind, source, n, length, seed, **kwargs):
+            data = collect(kind, source, n, length, seed=seed, **kwargs)
+            if seed != settings.seed:
+                return data
+            perm = np.random.default_rng([settings.seed, 4]).permutation(len(data))
+            return dataclasses.replace(data, masks=data.masks[perm], cost_limits=data.cost_limits[perm])
+
+        monkeypatch.setattr(stage1, "collect_rollouts", shuffled)
     model, report = pretrain(settings, source=SyntheticTextSource("budgetary"), progress=False, log=None)
+    monkeypatch.undo()
     test = collect_rollouts("budgetary", SyntheticTextSource("budgetary", "test"), 60, 30, seed=123)
     probs, cost = predict_rollouts(model, test)
     return interpreter_metrics(probs, test.masks, test.valid, cost, test.cost_limits), report
 
 
-def test_short_pretraining_learns_and_shuffled_labels_do_not():
+def test_short_pretraining_learns_and_shuffled_labels_do_not(monkeypatch):
     """~200 updates on synthetic texts; held-out (test-split) sentence templates are scored. With the labels
     of other trajectories (shuffled), only position priors are learnable and the metrics drop clearly."""
-    real, report = _tiny_run(False)
+    real, report = _tiny_run(False, monkeypatch)
     with pytest.warns(UserWarning, match="the mask module did not learn"):
-        shuffled, shuffled_report = _tiny_run(True)
+        shuffled, shuffled_report = _tiny_run(True, monkeypatch)
     chance_acc = 1 - real["positive_rate"]  # always predicting "allowed"
     assert real["auc"] > 0.97 and real["acc"] > chance_acc + 0.05, real
     assert shuffled["auc"] < real["auc"] - 0.08 and shuffled["acc"] < real["acc"] - 0.05, shuffled
@@ -263,10 +287,9 @@ def test_pretraining_is_deterministic():
         assert torch.equal(x, y), name
 
 
-def test_conv_activation_option(tmp_path):
-    """leaky_relu (the relational default) changes only the activation (same weights, other masks), is saved
-    with the model, and a config saved before the field existed reads as relu, the activation it was trained
-    with."""
+def test_conv_activation(tmp_path):
+    """leaky_relu (the relational default) changes only the activation (same weights, other masks) and is saved
+    with the model."""
     assert default_config("relational").conv_activation == "leaky_relu"
     assert default_config("budgetary").conv_activation == "relu"
     torch.manual_seed(0)
@@ -279,7 +302,5 @@ def test_conv_activation_option(tmp_path):
     assert not np.allclose(relu.predict(TEXTS[1], types)[0], leaky.predict(TEXTS[1], types)[0])
     loaded = load_interpreter(save_interpreter(leaky, tmp_path / "leaky.pt"), kind="relational")
     np.testing.assert_array_equal(loaded.predict(TEXTS[1], types)[0], leaky.predict(TEXTS[1], types)[0])
-    old = {k: v for k, v in relu.config.to_dict().items() if k != "conv_activation"}
-    assert type(relu.config).from_dict(old).conv_activation == "relu"
     with pytest.raises(ValueError, match="conv activation must be one of"):
         ConstraintInterpreter(dataclasses.replace(relu.config, conv_activation="tanh"), relu.vocabulary)

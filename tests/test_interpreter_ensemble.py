@@ -1,6 +1,5 @@
 """Deep ensembles of interpreters: the averaged prediction, save/load, pre-training and bad input."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -74,15 +73,6 @@ def test_ensemble_bad_input():
         ConstraintInterpreter.ensemble([members[0], other_vocabulary])
     with pytest.raises(ValueError, match="itself an ensemble"):
         ConstraintInterpreter.ensemble([ConstraintInterpreter.ensemble(members), members[0]])
-    # Only the "visited" memory is the same for every member; the latch is each member's own.
-    latch = dataclasses.replace(default_config("sequential"), memory_inputs="latch")
-    with pytest.raises(ValueError, match="visited"):
-        dataclasses.replace(latch, members=2)
-    with pytest.raises(ValueError, match="visited"):
-        pretrain_ensemble(PretrainSettings("sequential", config=latch), members=2)
-    latch_modules = [ConstraintInterpreter(latch, Vocabulary.build(TEXTS)).mask_module for _ in range(2)]
-    with pytest.raises(ValueError, match="member 0 has memory_inputs='latch'"):
-        SequentialMaskEnsemble(latch_modules)
 
 
 SEQUENTIAL_TEXTS = ["After walking on grass, do not touch water.", "Avoid lava until you have stepped on water."]

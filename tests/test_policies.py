@@ -139,15 +139,20 @@ def test_ablation_switches_change_their_input():
     assert no_h.features_extractor.features_dim == full.features_extractor.features_dim - 5
 
 
-def test_frozen_interpreter_is_not_trained_and_unfrozen_is():
+def test_the_interpreter_is_not_trained():
     interpreter = untrained_interpreter("budgetary")
     before = {k: v.clone() for k, v in interpreter.state_dict().items()}
     env = PolcoVecEnv(HazardWorldVecEnv("budgetary", 4, seed=0), interpreter)
-    PPO(PolcoPolicy, env, n_steps=32, batch_size=64, policy_kwargs=dict(interpreter=interpreter), seed=0).learn(128)
+    model = PPO(PolcoPolicy, env, n_steps=32, batch_size=64, policy_kwargs=dict(interpreter=interpreter), seed=0)
+    model.learn(128)
     assert all(torch.equal(before[k], v) for k, v in interpreter.state_dict().items())
-    PPO(PolcoPolicy, env, n_steps=32, batch_size=64, seed=0,
-        policy_kwargs=dict(interpreter=interpreter, freeze_interpreter=False)).learn(128)
-    assert not all(torch.equal(before[k], v) for k, v in interpreter.state_dict().items())
+    assert not any(p.requires_grad for p in model.policy.interpreter.parameters())
+    # A model saved by an older version records freeze_interpreter=True: still accepted; False no longer is.
+    PolcoPolicy(env.observation_space, env.action_space, lambda _: 1e-3, interpreter=interpreter,
+                freeze_interpreter=True)
+    with pytest.raises(ValueError, match="always frozen"):
+        PolcoPolicy(env.observation_space, env.action_space, lambda _: 1e-3, interpreter=interpreter,
+                    freeze_interpreter=False)
 
 
 def test_predict_on_plain_observations_matches_the_wrapper():

@@ -349,6 +349,32 @@ def test_zoo_reuses_the_cached_interpreter_and_enjoys(zoo_run, monkeypatch):
                      "--verbose", "0"]) == 0
 
 
+def test_enjoy_reports_the_episode_costs(capsys):
+    """rl-zoo's enjoy prints episode rewards; the launcher's env adds each episode's cost and, at the end, J_C and
+    Δ_C (here a random agent's: the report counts what the env's infos say)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_polco.envs import HazardWorldEnv
+    from sb3_polco.zoo import EpisodeCostReport
+
+    env = EpisodeCostReport(DummyVecEnv([lambda: HazardWorldEnv("budgetary", max_steps=20)]), verbose=1)
+    env.seed(0)
+    env.reset()
+    costs, limits, running = [], [], 0.0
+    while len(costs) < 3:
+        _, _, dones, infos = env.step(np.array([env.action_space.sample()]))
+        running += infos[0]["cost"]
+        if dones[0]:
+            costs.append(running)
+            limits.append(infos[0]["cost_limit"])
+            running = 0.0
+    env.close()
+    out = capsys.readouterr().out
+    assert out.count("Episode Cost: ") == 3
+    excess = np.asarray(costs) - np.asarray(limits)
+    assert f"Mean cost (J_C): {np.mean(costs):.2f}" in out and f"Delta_C (J_C - h_C): {excess.mean():+.2f}" in out
+
+
 def test_cost_aware_classes_are_put_back():
     pytest.importorskip("rl_zoo3")
     from rl_zoo3 import exp_manager

@@ -31,7 +31,6 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         lr=args.lr,
         active_weight=args.active_weight,
         entity_permutations=args.entity_permutations,
-        config=_config(args),
         seed=args.seed,
         split_seed=args.split_seed,
         threads=args.threads,
@@ -66,18 +65,6 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         )
         print(f"saved {args.kind} interpreter to {path} ({report['total_time_s']:.0f}s, {report['threads']} threads)\n{val}")
     return 0
-
-
-def _config(args: argparse.Namespace):
-    """The model sizes ``polco pretrain`` asks for: the kind's default with the options given (``None``: all
-    default, so the settings record the default)."""
-    import dataclasses
-
-    from sb3_polco.interpreter.model import default_config
-
-    changes = {name: value for name, value in (("memory_inputs", args.sequential_memory),
-                                                ("conv_activation", args.conv_activation)) if value is not None}
-    return dataclasses.replace(default_config(args.kind), **changes) if changes else None
 
 
 def _load_model(args: argparse.Namespace):

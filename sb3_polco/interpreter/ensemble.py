@@ -10,10 +10,9 @@ with ``InterpreterConfig.members > 1`` is used, saved and loaded like any other:
 concatenation of the members' vectors, M̂_C the mean of their probabilities and ĥ_C the mean of their
 budgets.
 
-Sequential interpreters can be ensembled when their memory is ``"visited"``: that memory is the set of object
-types stood on this episode, the same for every member given the trajectory, so the members share one memory
-state and differ only in how they read the text and the view. (The ``"latch"`` and ``"cells"`` memories are
-each member's own function of its weights and would need one state per member.)
+Sequential interpreters are ensembled too: their memory is the set of object types stood on this episode, the
+same for every member given the trajectory, so the members share one memory state and differ only in how they
+read the text and the view.
 """
 
 from __future__ import annotations
@@ -73,22 +72,15 @@ class MaskEnsemble(_MembersText):
 
 
 class SequentialMaskEnsemble(_MembersText):
-    """Sequential mask modules with the ``"visited"`` memory whose M̂_C probabilities are averaged.
+    """Sequential mask modules whose M̂_C probabilities are averaged.
 
     The members share one memory state (the visited types, which do not depend on a member's weights): each
     member is run from it, and member 0's new state is returned (every member's is the same).
 
-    :param members: the members (same sizes, ``memory_inputs="visited"``)
+    :param members: the members (same sizes)
     """
 
     def __init__(self, members: list[SequentialMaskModule]) -> None:
-        for i, member in enumerate(members):
-            if getattr(member, "memory_inputs", None) != "visited":
-                raise ValueError(
-                    f"SequentialMaskEnsemble: member {i} has memory_inputs="
-                    f"{getattr(member, 'memory_inputs', None)!r}; only the 'visited' memory is the same for every "
-                    "member (the 'latch' and 'cells' memories are a member's own), so only it can be shared"
-                )
         super().__init__(members)
 
     def initial_hidden(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:

@@ -5,9 +5,8 @@ object type and run convolutions, then a dense layer applied to every cell (a 1x
 keeps the answer of a cell independent of where in the view it sits) gives one logit per cell.
 
 - :class:`MaskModule` (budgetary, relational, lavawall): one view at a time.
-- :class:`SequentialMaskModule`: an LSTM over per-step CNN features of the views carries the memory of
-  what the agent has stood on, and its state is tiled into the per-cell head, so M̂_C switches on after
-  the trigger ("after") or off after the release ("before").
+- :class:`SequentialMaskModule`: a memory of the object types the agent has stood on, read against the text,
+  switches M̂_C on after the trigger ("after") or off after the release ("before").
 
 Views are object-type ids ``(.., 7, 7)`` indexed ``[x, y]`` with the agent's own cell filled in from
 memory (:mod:`sb3_polco.interpreter.own_cell`). The colour and state channels of the MiniGrid encoding
@@ -137,95 +136,47 @@ class MaskModule(nn.Module):
 
 
 class SequentialMaskModule(MaskModule):
-    """:class:`MaskModule` with an LSTM memory over the views of an episode (sequential constraints).
+    """:class:`MaskModule` with a memory of the object types stood on this episode (sequential constraints).
 
-    Per step, the cell features are summarised (a dense layer over the flattened 7x7 map, plus the
-    features of the agent's own cell, where the trigger is stood on) into the LSTM's input; the LSTM
-    output is tiled over the view and concatenated with the cell features before the per-cell head.
+    M̂_C = P(cell is the avoided entity | cell type, text) · P(active | memory, text). The memory is the set of
+    types the agent has stood on (one bit per type, kept in ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``; ``hidden``
+    has an LSTM's ``(h, c)`` shape so that every kind's state travels alike, the rest is zero). From its own text
+    vector (appended to the tiled one by :meth:`encode_text`) the module reads, per object type, the probability
+    that standing on it triggers the constraint ("after") or releases it ("before"), and the probability that the
+    text is an "after" text. P(not yet triggered) = Π over the visited types e of (1 − P(e triggers)), so a type
+    is judged once however long the agent stays on it. Pre-training supervises P(active) with the env's flag
+    (:meth:`forward` with ``return_active=True``).
 
-    ``memory_inputs`` picks the memory:
-
-    * ``"cells"`` (the first measured model): the LSTM described above.
-    * ``"latch"`` (an earlier ``default_config("sequential")``): M̂_C = P(cell is the avoided entity |
-      cell type, text) * P(active), with P(active) from an explicit latch instead of the LSTM: per step a
-      small MLP of the own cell's type (one-hot) and the memory's own text vector (appended to the tiled one
-      by :meth:`encode_text`) gives the probability that the agent stands on the trigger; the
-      log-probability that it has not yet done so is summed over the episode (kept in
-      ``hidden[0][0, :, 0]``, the rest of ``hidden`` is zero), and a text-only "after" probability turns it
-      into P(active). Pre-training supervises P(active) with the env's flag (:meth:`forward` with
-      ``return_active=True``). At the default budget it beat ``"cells"`` on every validation figure
-      (docs/INTERPRETER.md).
-    * ``"visited"`` (the default): the latch with the trigger counted once per object *type*
-      instead of once per step. The memory is the set of types the agent has stood on this episode (one bit
-      per type, kept in ``hidden[0][0, :, :MAX_OBJECT_ID + 1]``), and P(not yet triggered) = prod over the
-      visited types e of (1 - P(e triggers | text)), with one linear read-out of the memory's text vector per
-      type. Under ``"latch"`` a small trigger probability of a wrong type compounds with every step spent on
-      it (a random walk that stays on water drifts into "active" for an "after grass" text); here standing on
-      water again changes nothing.
-
-    :param memory_dim: LSTM size
-    :param summary_dim: size of the per-step LSTM input
-    :param memory_inputs: "cells", "latch" or "visited" (see above)
+    :param memory_dim: size of the memory state (at least one bit per object type)
+    :param summary_dim: size of the memory's text vector
     :param kwargs: the :class:`MaskModule` arguments
     """
 
-    MEMORY_INPUTS = ("cells", "latch", "visited")
-    #: memories that multiply an entity mask by a read-out P(active) (trainable against the env's flag)
-    LATCHED = ("latch", "visited")
-
-    def __init__(self, memory_dim: int, summary_dim: int, memory_inputs: str = "cells", **kwargs) -> None:
+    def __init__(self, memory_dim: int, summary_dim: int, **kwargs) -> None:
         super().__init__(**kwargs)
-        if memory_inputs not in self.MEMORY_INPUTS:
-            raise ValueError(f"memory_inputs must be one of {self.MEMORY_INPUTS}, got {memory_inputs!r}")
-        if memory_inputs == "visited" and memory_dim < MAX_OBJECT_ID + 1:
-            raise ValueError(f"memory_inputs='visited' keeps one bit per object type in the memory: memory_dim must "
-                             f"be >= {MAX_OBJECT_ID + 1}, got {memory_dim}")
-        self.memory_inputs = memory_inputs
-        c = self.cell_channels
-        if memory_inputs in self.LATCHED:
-            # The memory's own text vector (trigger entity, "after"/"before"), appended to the tiled one;
-            # the memory reads only it and the own cell's type (the switch depends on nothing else).
-            self.memory_text = nn.Linear(self.text.output_dim, summary_dim)
-            if memory_inputs == "latch":
-                self.trigger = nn.Sequential(
-                    nn.Linear(MAX_OBJECT_ID + 1 + summary_dim, summary_dim), nn.ReLU(), nn.Linear(summary_dim, 1)
-                )
-            else:
-                # One read-out of the text per object type: the trigger's identity is a product of type and
-                # text. (The "latch" MLP over [one-hot type, text] starts out additive in the two and stays
-                # there: trained, it gives every hazard about the same probability whatever the text says;
-                # docs/INTERPRETER.md, "The trigger read-out".)
-                self.trigger = nn.Linear(summary_dim, MAX_OBJECT_ID + 1)
-            self.mode_head = nn.Linear(summary_dim, 1)  # logit of "after" (vs "before")
-            lstm_in = 2 * summary_dim
-        else:
-            self.summary = nn.Sequential(nn.Linear(c * VIEW_SIZE * VIEW_SIZE, summary_dim), nn.ReLU())
-            lstm_in = summary_dim + c
-        if memory_inputs == "cells":
-            self.memory = nn.LSTM(lstm_in, memory_dim)
+        if memory_dim < MAX_OBJECT_ID + 1:
+            raise ValueError(f"the sequential memory keeps one bit per object type: memory_dim must be >= "
+                             f"{MAX_OBJECT_ID + 1}, got {memory_dim}")
         self.memory_dim = memory_dim
-        head_dim = self.head[0].out_channels
-        # "latch": M̂_C = P(cell is the avoided entity | cell, text) * P(active | memory); "cells": one
-        # head over the cell features and the tiled memory.
-        self.head = self._head(c if memory_inputs in self.LATCHED else c + memory_dim, head_dim)
+        self.memory_text = nn.Linear(self.text.output_dim, summary_dim)
+        # One read-out of the text per object type: the trigger's identity is a product of type and text (an MLP
+        # over [one-hot type, text] starts out additive in the two and stays there).
+        self.trigger = nn.Linear(summary_dim, MAX_OBJECT_ID + 1)
+        self.mode_head = nn.Linear(summary_dim, 1)  # logit of "after" (vs "before")
 
     @property
     def text_size(self) -> int:
-        extra = self.memory_text.out_features if self.memory_inputs in self.LATCHED else 0
-        return self.text_proj.out_features + extra
+        return self.text_proj.out_features + self.memory_text.out_features
 
     def encode_text(self, ids: torch.Tensor) -> torch.Tensor:
         """:param ids: (B, L) dense token ids
-        :return: (B, text_size) text vectors: the tiled part (text_dim), then (latched memories) the
-            memory's part
+        :return: (B, text_size) text vectors: the tiled part (text_dim), then the memory's part
         """
         hidden = self.text(ids)
-        if self.memory_inputs not in self.LATCHED:
-            return self.text_proj(hidden)
         return torch.cat([self.text_proj(hidden), self.memory_text(hidden)], dim=1)
 
     def initial_hidden(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Zero LSTM state ``(h, c)``, each (1, batch, memory_dim)."""
+        """Empty memory ``(h, c)``, each (1, batch, memory_dim)."""
         zeros = torch.zeros(1, batch, self.memory_dim, device=device)
         return zeros, zeros.clone()
 
@@ -233,12 +184,11 @@ class SequentialMaskModule(MaskModule):
         """Masks over a sequence of views.
 
         :param types: (T, B, 7, 7) object ids
-        :param text: (B, text_dim) text vectors of the B episodes
-        :param hidden: LSTM state ``(h, c)`` before the first view (``None``: zeros)
-        :param episode_starts: (T, B) bool, True where a view starts a new episode (the memory is reset
-            before it); ``None`` when no episode starts inside the sequence
-        :param return_active: also return the (T, B) logits of "the constraint is active" (needs a latched
-            memory: ``memory_inputs`` "latch" or "visited")
+        :param text: (B, text_size) text vectors of the B episodes
+        :param hidden: memory ``(h, c)`` before the first view (``None``: empty)
+        :param episode_starts: (T, B) bool, True where a view starts a new episode (the memory is emptied before
+            it); ``None`` when no episode starts inside the sequence
+        :param return_active: also return the (T, B) logits of "the constraint is active"
         :return: ``(logits (T, B, 7, 7), hidden after the last view)``, plus the active logits if asked
         """
         steps, batch = types.shape[:2]
@@ -246,50 +196,17 @@ class SequentialMaskModule(MaskModule):
             hidden = self.initial_hidden(batch, types.device)
         flat_types = types.reshape(steps * batch, VIEW_SIZE, VIEW_SIZE)
         n_tiled = self.text_proj.out_features
-        flat_text = text.repeat(steps, 1)
-        cells = self.cell_features(flat_types, flat_text[:, :n_tiled])
-        if self.memory_inputs in self.LATCHED:
-            return self._latch_forward(cells, flat_types, text, hidden, episode_starts, return_active, steps, batch)
-        else:
-            parts = [self.summary(cells.flatten(1)), cells[:, :, OWN_POS[0], OWN_POS[1]]]
-        summary = torch.cat(parts, dim=1).view(steps, batch, -1)
-        if episode_starts is None:
-            memory, hidden = self.memory(summary, hidden)
-        else:
-            keep = (~torch.as_tensor(episode_starts, device=types.device).bool()).float()
-            outputs = []
-            h, c = hidden
-            for t in range(steps):
-                k = keep[t].view(1, batch, 1)
-                out, (h, c) = self.memory(summary[t : t + 1], (h * k, c * k))
-                outputs.append(out)
-            memory, hidden = torch.cat(outputs, dim=0), (h, c)
-        if return_active:
-            raise ValueError("return_active needs a latched memory (memory_inputs 'latch' or 'visited')")
-        tiled = memory.reshape(steps * batch, -1, 1, 1).expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
-        logits = self.head(torch.cat([cells, tiled], dim=1)).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
-        return logits, hidden
-
-
-    def _latch_forward(self, cells, flat_types, text, hidden, episode_starts, return_active, steps, batch):
-        """M̂_C = P(entity) * P(active); P(active) from the log-probability that the trigger has not been stood
-        on yet (:meth:`_untouched_per_step` or :meth:`_untouched_per_type`)."""
-        n_tiled = self.text_proj.out_features
-        mem_text = text[:, n_tiled:]
+        cells = self.cell_features(flat_types, text.repeat(steps, 1)[:, :n_tiled])
         own = F.one_hot(flat_types[:, OWN_POS[0], OWN_POS[1]].long(), MAX_OBJECT_ID + 1).to(text.dtype)
         keep = None
         if episode_starts is not None:
             keep = (~torch.as_tensor(episode_starts, device=text.device).bool()).to(text.dtype)
+        untouched, visited = self._untouched(own.view(steps, batch, -1), text, hidden[0][0, :, : MAX_OBJECT_ID + 1],
+                                             keep)
         h = torch.zeros_like(hidden[0])
-        if self.memory_inputs == "latch":
-            untouched = self._untouched_per_step(own, mem_text, hidden[0][0, :, 0], keep, steps, batch)
-            h[0, :, 0] = untouched[-1]
-        else:
-            untouched, visited = self._untouched_per_type(own.view(steps, batch, -1), text,
-                                                          hidden[0][0, :, : MAX_OBJECT_ID + 1], keep)
-            h[0, :, : MAX_OBJECT_ID + 1] = visited
+        h[0, :, : MAX_OBJECT_ID + 1] = visited
         p_untouched = torch.exp(untouched)
-        p_after = torch.sigmoid(self.mode_head(mem_text)).view(1, batch)
+        p_after = torch.sigmoid(self.mode_head(text[:, n_tiled:])).view(1, batch)
         p_active = (p_after * (1 - p_untouched) + (1 - p_after) * p_untouched).clamp(1e-6, 1 - 1e-6)
         active = torch.log(p_active) - torch.log1p(-p_active)  # (T, B) logits
         entity = self.head(cells).view(steps, batch, VIEW_SIZE, VIEW_SIZE)
@@ -298,45 +215,21 @@ class SequentialMaskModule(MaskModule):
         new_hidden = (h, torch.zeros_like(hidden[1]))
         return (logits, new_hidden, active) if return_active else (logits, new_hidden)
 
-    def _untouched_per_step(self, own, mem_text, s, keep, steps, batch):
-        """"latch": log P(not triggered) summed over the steps, each step's own cell judged afresh.
-
-        :return: (T, B) log-probabilities after each step
-        """
-        trig = self.trigger(torch.cat([own, mem_text.repeat(steps, 1)], dim=1)).view(steps, batch)
-        log_not = F.logsigmoid(-trig)  # log P(this step's own cell is not the trigger)
-        if keep is None:
-            untouched = s[None] + torch.cumsum(log_not, dim=0)
-        else:
-            outs = []
-            for t in range(steps):
-                s = s * keep[t] + log_not[t]
-                outs.append(s)
-            untouched = torch.stack(outs)
-        return untouched.clamp(max=0.0)
-
     def trigger_logits(self, text: torch.Tensor) -> torch.Tensor:
         """Logits that standing on each object type triggers (for "before" texts: releases) the constraint.
 
         :param text: (B, text_size) text vectors from :meth:`encode_text`
-        :return: (B, MAX_OBJECT_ID + 1) logits (``"latch"``: its per-step MLP applied to every type)
+        :return: (B, MAX_OBJECT_ID + 1) logits
         """
-        mem_text = text[:, self.text_proj.out_features :]
-        if self.memory_inputs == "visited":
-            return self.trigger(mem_text)
-        if self.memory_inputs == "latch":
-            n_types, batch = MAX_OBJECT_ID + 1, text.shape[0]
-            every_type = torch.eye(n_types, dtype=text.dtype, device=text.device).expand(batch, n_types, n_types)
-            per_text = mem_text[:, None, :].expand(batch, n_types, mem_text.shape[1])
-            return self.trigger(torch.cat([every_type, per_text], dim=2)).squeeze(2)
-        raise ValueError(f"memory_inputs={self.memory_inputs!r} has no trigger read-out (latch or visited have)")
+        return self.trigger(text[:, self.text_proj.out_features :])
 
-    def _untouched_per_type(self, own, text, visited, keep):
-        """"visited": log P(not triggered) = sum over the types stood on so far of log(1 - P(type triggers)).
+    def _untouched(self, own, text, visited, keep):
+        """log P(not triggered) = sum over the types stood on so far of log(1 − P(type triggers)).
 
         :param own: (T, B, n_types) one-hot own-cell types
         :param text: (B, text_size) text vectors
         :param visited: (B, n_types) types stood on before the first view (0/1)
+        :param keep: (T, B) 0 where a view starts an episode (the memory is emptied), else 1; ``None``: all 1
         :return: ``(untouched (T, B), visited after the last view (B, n_types))``
         """
         log_not = F.logsigmoid(-self.trigger_logits(text))  # (B, n_types): log P(type e does not trigger)

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -33,39 +34,41 @@ from sb3_polco.interpreter.threshold_module import ThresholdModule
 from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary
 from sb3_polco.text.tokenizer import tokenize
 
+#: 2: only the adopted variants (one sequential memory, leaky ReLU for relational); 1: any variant
+CONFIG_VERSION = 2
+
 
 @dataclass
 class InterpreterConfig:
-    """Sizes of a :class:`ConstraintInterpreter` (saved with the model).
+    """Sizes of a :class:`ConstraintInterpreter` (saved with the model); ``InterpreterConfig(kind)`` is the adopted
+    model of that kind.
 
-    The paper gives a 5-dim text embedding/LSTM (appendix A.2) and no other size; the defaults of
-    :func:`default_config` are larger where the crowd-sourced texts needed it (see docs/INTERPRETER.md).
+    The paper gives a 5-dim text embedding/LSTM (appendix A.2) and no other size; the defaults are larger where
+    the crowd-sourced texts needed it, and differ per kind only in the convolutions (:data:`CONVOLUTIONS`):
+    budgetary, lavawall and sequential masks are a function of each cell's own type, so 1x1 convolutions suffice;
+    a relational mask depends on every cell within distance d <= 3, so a 1x1 layer (which entity) is followed by
+    three 3x3 layers (a 7x7 receptive field, growing by up to d), with leaky ReLUs (with ReLUs one seed in three
+    ended with its first 3x3 layer dead on every input; docs/INTERPRETER.md).
 
     :param kind: "budgetary", "relational", "sequential" or "lavawall"
     :param embed_dim: token embedding size
     :param text_hidden: LSTM size of both text encoders
     :param text_dim: text vector tiled over the view (the paper's 5)
     :param obs_dim: object-type embedding size
-    :param conv_channels: channels of the mask module's convolutions
-    :param kernel_sizes: their kernel sizes
+    :param conv_channels: channels of the mask module's convolutions (``None``: the kind's)
+    :param kernel_sizes: their kernel sizes (``None``: the kind's)
     :param head_dim: hidden size of the per-cell head
     :param text_pooling: pooling of the mask module's text encoder ("max" or "last")
-    :param conv_activation: activation after the mask module's convolutions ("relu", or "leaky_relu"; files
-        saved without this field load as "relu")
-    :param memory_dim: sequential only: size of the memory LSTM
-    :param summary_dim: sequential only: size of the per-step LSTM input
-    :param memory_inputs: sequential only: "visited" (:func:`default_config`'s: entity mask times P(active), the
-        trigger read from the text once per object type stood on), "latch" (the earlier default: the same,
-        with the trigger judged afresh at every step) or "cells" (the LSTM memory of the first measured model), see
-        :class:`~sb3_polco.interpreter.mask_module.SequentialMaskModule`; files saved without this field
-        load as "cells"
+    :param conv_activation: activation after the convolutions, "relu" or "leaky_relu" (``None``: the kind's)
+    :param memory_dim: sequential only: size of the memory state (one bit per object type)
+    :param summary_dim: sequential only: size of the memory's text vector
     :param threshold_dim: hidden size of the threshold module's dense layers
     :param max_budget: largest h_C the threshold module can output
     :param mission_length: token slots of the mission observation
     :param n_buckets: hash buckets of the env's tokenizer
     :param members: 1 for one mask and one threshold module; K > 1 for a deep ensemble of K of each
-        (:mod:`~sb3_polco.interpreter.ensemble`; sequential: only with the "visited" memory), made by
-        :meth:`ConstraintInterpreter.ensemble` from K interpreters trained with different seeds
+        (:mod:`~sb3_polco.interpreter.ensemble`), made by :meth:`ConstraintInterpreter.ensemble` from K
+        interpreters trained with different seeds
     """
 
     kind: str
@@ -73,66 +76,82 @@ class InterpreterConfig:
     text_hidden: int = 32
     text_dim: int = 5
     obs_dim: int = 8
-    conv_channels: list[int] = field(default_factory=lambda: [32, 32])
-    kernel_sizes: list[int] = field(default_factory=lambda: [1, 1])
+    conv_channels: list[int] | None = None
+    kernel_sizes: list[int] | None = None
     head_dim: int = 32
     text_pooling: str = "max"
-    conv_activation: str = "relu"
+    conv_activation: str | None = None
     memory_dim: int = 16
     summary_dim: int = 16
-    memory_inputs: str = "cells"
     threshold_dim: int = 32
     max_budget: int = 5
     mission_length: int = MISSION_LENGTH
     n_buckets: int = N_BUCKETS
     members: int = 1
 
+    #: the convolutions of each kind when none are given: (channels, kernel sizes, activation)
+    CONVOLUTIONS: ClassVar[dict[str, tuple[list[int], list[int], str]]] = {
+        "relational": ([32, 32, 32, 32], [1, 3, 3, 3], "leaky_relu"),
+        "other": ([32, 32], [1, 1], "relu"),
+    }
+
     def __post_init__(self) -> None:
+        check_kind(self.kind)
+        channels, kernels, activation = self.CONVOLUTIONS.get(self.kind, self.CONVOLUTIONS["other"])
+        if self.conv_channels is None:
+            self.conv_channels = list(channels)
+        if self.kernel_sizes is None:
+            self.kernel_sizes = list(kernels)
+        if self.conv_activation is None:
+            self.conv_activation = activation
         if not isinstance(self.members, int) or self.members < 1:
             raise ValueError(f"InterpreterConfig: members={self.members!r}; expected a positive integer")
-        if self.members > 1 and self.kind == "sequential" and self.memory_inputs != "visited":
-            raise ValueError(f"InterpreterConfig: a sequential ensemble needs memory_inputs='visited' (the memory its "
-                             f"members share), got members={self.members} with {self.memory_inputs!r}")
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return {**dataclasses.asdict(self), "version": CONFIG_VERSION}
 
     @classmethod
     def from_dict(cls, data: dict) -> InterpreterConfig:
+        """The config a file or a saved model holds.
+
+        :raises OlderInterpreterError: the config of a model variant this version no longer has
+        """
+        data = dict(data)
+        older = _older_variant(data) if data.pop("version", 1) < CONFIG_VERSION else ""
+        if older:
+            raise OlderInterpreterError(f"made by an older version of sb3_polco ({older}); pre-train it again with "
+                                        "`polco pretrain` (or retrain the agent that holds it)")
+        data.pop("memory_inputs", None)  # "visited", the one memory left
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
             raise ValueError(f"unknown interpreter config fields {sorted(unknown)}")
-        data = dict(data)
-        # Files written before memory_inputs existed have the older sequential memory.
-        data.setdefault("memory_inputs", "cells")
         for name in ("conv_channels", "kernel_sizes"):
-            if name in data:
+            if data.get(name) is not None:
                 data[name] = [int(c) for c in data[name]]
         return cls(**data)
 
 
-def default_config(kind: str) -> InterpreterConfig:
-    """The default sizes for a kind.
+class OlderInterpreterError(ValueError):
+    """An interpreter (file or saved spec) of a variant that an older version of sb3_polco made."""
 
-    Budgetary, lavawall and sequential masks are a function of each cell's own type (and, for
-    sequential, of the memory), so 1x1 convolutions suffice; relational masks depend on every cell
-    within distance d <= 3, so a 1x1 layer (which entity) is followed by three 3x3 layers (receptive
-    field 7x7: growing by up to d).
+
+def _older_variant(data: dict) -> str:
+    """What marks ``data`` (a config saved before :data:`CONFIG_VERSION` 2) as a replaced variant, or "" for the
+    adopted one. Before a field existed files lacked it: the sequential memory was then the LSTM ("cells"), the
+    activation ReLU."""
+    if data.get("kind") == "sequential" and data.get("memory_inputs", "cells") != "visited":
+        return f"the sequential memory {data.get('memory_inputs', 'cells')!r}"
+    if data.get("kind") == "relational" and data.get("conv_activation", "relu") == "relu":
+        return "a relational mask module with ReLU activations"
+    return ""
+
+
+def default_config(kind: str) -> InterpreterConfig:
+    """The adopted sizes for a kind: ``InterpreterConfig(kind)``.
 
     :param kind: constraint kind
     """
-    check_kind(kind)
-    if kind == "relational":
-        # Leaky ReLU: with ReLU, one seed in three ended with its first 3x3 layer dead on every
-        # input and learnt nothing (validation acc 0.70); leaky, all three seeds reach 0.963-0.965
-        # (docs/INTERPRETER.md, "Relational ensembles").
-        return InterpreterConfig(kind, conv_channels=[32, 32, 32, 32], kernel_sizes=[1, 3, 3, 3],
-                                 conv_activation="leaky_relu")
-    if kind == "sequential":
-        # On the validation part at the default budget the latch beat the LSTM memory, and the
-        # "visited" memory beat the latch (acc 0.985 -> 0.994; docs/INTERPRETER.md).
-        return InterpreterConfig(kind, memory_inputs="visited")
     return InterpreterConfig(kind)
 
 
@@ -225,9 +244,7 @@ class ConstraintInterpreter(nn.Module):
             return ThresholdModule(len(vocabulary), c.embed_dim, c.text_hidden, c.threshold_dim, c.max_budget)
 
         def sequential_module():
-            return SequentialMaskModule(
-                memory_dim=c.memory_dim, summary_dim=c.summary_dim, memory_inputs=c.memory_inputs, **mask_args
-            )
+            return SequentialMaskModule(memory_dim=c.memory_dim, summary_dim=c.summary_dim, **mask_args)
 
         if self.sequential and c.members > 1:
             self.mask_module = SequentialMaskEnsemble([sequential_module() for _ in range(c.members)])

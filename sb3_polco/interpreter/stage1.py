@@ -20,7 +20,8 @@ import math
 import os
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -30,7 +31,6 @@ from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.augment import augment_entity_permutations
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
-from sb3_polco.interpreter.mask_module import SequentialMaskModule
 from sb3_polco.interpreter.metrics import interpreter_metrics
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig, default_config
 from sb3_polco.interpreter.text_source import split_texts
@@ -59,7 +59,7 @@ class PretrainSettings:
     :param chunk_length: sequential: truncated-BPTT chunk length
     :param lr: Adam learning rate of the mask module (cosine decay to 0 over training; ``None``:
         :data:`DEFAULT_LR` of the kind); at 3e-3 the relational mask sat for many epochs on a text-blind
-        solution, at 1e-2 the sequential latch memory collapsed
+        solution, at 1e-2 the sequential memory collapsed
     :param threshold_lr: Adam learning rate of the threshold module (chosen by 5-fold cross-validation
         on the budgetary train split)
     :param val_fraction: fraction of each key's texts held out for validation
@@ -72,13 +72,10 @@ class PretrainSettings:
     :param threads: torch CPU threads (``None``: min(4, cores))
     :param config: model sizes (``None``: :func:`~sb3_polco.interpreter.model.default_config`)
     :param active_weight: sequential: weight of the auxiliary BCE that supervises the memory's read-out
-        (P(active)) with the env's per-step "constraint active" flag (0: off; used only by the latched
-        memories, ``memory_inputs`` "latch" and "visited")
+        (P(active)) with the env's per-step "constraint active" flag (0: off)
     :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
         relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are;
         ``None``: :data:`DEFAULT_ENTITY_PERMUTATIONS` of the kind)
-    :param shuffle_labels: sanity check only: pair each trajectory's views with another trajectory's
-        masks and budget, which destroys what there is to learn
     """
 
     kind: str
@@ -99,11 +96,12 @@ class PretrainSettings:
     config: InterpreterConfig | None = None
     active_weight: float = 1.0
     entity_permutations: bool | None = None
-    shuffle_labels: bool = False
-    extra: dict = field(default_factory=dict)
+
+    #: settings older files record that no longer exist, with the value that trained what this code trains
+    REMOVED: ClassVar[dict[str, Any]] = {"shuffle_labels": False}
 
     def to_dict(self) -> dict:
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("config", "extra")}
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "config"}
         out["config"] = None if self.config is None else self.config.to_dict()
         return out
 
@@ -111,6 +109,9 @@ class PretrainSettings:
     def from_dict(cls, data: dict) -> PretrainSettings:
         """Settings from :meth:`to_dict` (e.g. the ``settings`` of a saved pre-training report)."""
         data = dict(data)
+        for name, value in cls.REMOVED.items():
+            if name in data and data.pop(name) != value:
+                raise ValueError(f"PretrainSettings: {name} is a setting of an older version of sb3_polco")
         unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise ValueError(f"PretrainSettings: unknown settings {sorted(unknown)}")
@@ -189,8 +190,7 @@ def _sequential_step(
     types = torch.from_numpy(data.types[rows]).transpose(0, 1)  # (T, B, 7, 7)
     target = torch.from_numpy(data.masks[rows]).transpose(0, 1).float()
     weight = torch.from_numpy(data.valid[rows]).transpose(0, 1).float()
-    latched = getattr(model.mask_module, "memory_inputs", "") in SequentialMaskModule.LATCHED
-    use_active = active_weight > 0 and data.active is not None and latched
+    use_active = active_weight > 0 and data.active is not None
     if use_active:
         active = torch.from_numpy(data.active[rows]).transpose(0, 1).float()
     hidden, bce_sum, mse_sum, n_chunks = None, 0.0, 0.0, 0
@@ -263,11 +263,6 @@ def _copy(module: torch.nn.Module) -> dict:
     return {k: v.detach().clone() for k, v in module.state_dict().items()}
 
 
-def _shuffled(data: RolloutData, rng: np.random.Generator) -> RolloutData:
-    perm = rng.permutation(len(data))
-    return dataclasses.replace(data, masks=data.masks[perm], cost_limits=data.cost_limits[perm])
-
-
 def pretrain(
     settings: PretrainSettings,
     source: TextSource | None = None,
@@ -325,10 +320,6 @@ def pretrain_ensemble(
         raise ValueError(f"pretrain_ensemble: members={members!r}; expected at least 2 (use pretrain for one)")
     t0 = time.perf_counter()
     kind = check_kind(settings.kind)
-    memory = settings.resolved().config.memory_inputs
-    if kind == "sequential" and memory != "visited":  # checked before any training
-        raise ValueError(f"pretrain_ensemble: a sequential ensemble needs the 'visited' memory its members share, "
-                         f"got memory_inputs={memory!r} (use pretrain for one model)")
     split_seed = settings.effective_split_seed
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
     models, reports = [], []
@@ -465,8 +456,6 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         else None
     )
     bar.close()
-    if s.shuffle_labels:
-        data = _shuffled(data, np.random.default_rng([s.seed, 4]))
     t_data = time.perf_counter() - t0
     log(
         f"pretrain {kind}: {n_fit} + {n_val} validation trajectories x {s.rollout_length} steps "

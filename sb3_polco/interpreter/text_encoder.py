@@ -19,23 +19,17 @@ class TextEncoder(nn.Module):
     :param hidden_dim: LSTM size (= size of the text vector)
     :param pooling: "last" or "max" (max-pooling passes gradient to every token directly, which makes
         the mask module pick up the entity word much sooner in training)
-    :param bidirectional: also run an LSTM from the last token back (the outputs of both directions side by
-        side, so the text vector has ``2 * hidden_dim`` entries; ``"last"`` takes the backward half at the
-        first token, where it has read the whole text)
     """
 
-    def __init__(
-        self, vocab_size: int, embed_dim: int, hidden_dim: int, pooling: str = "last", bidirectional: bool = False
-    ) -> None:
+    def __init__(self, vocab_size: int, embed_dim: int, hidden_dim: int, pooling: str = "last") -> None:
         super().__init__()
         if pooling not in ("last", "max"):
             raise ValueError(f"pooling={pooling!r}; expected 'last' or 'max'")
         self.pooling = pooling
         self.embedding = nn.Embedding(vocab_size, embed_dim, padding_idx=0)
-        self.lstm = nn.LSTM(embed_dim, hidden_dim, batch_first=True, bidirectional=bidirectional)
+        self.lstm = nn.LSTM(embed_dim, hidden_dim, batch_first=True)
         self.hidden_dim = hidden_dim
-        self.bidirectional = bidirectional
-        self.output_dim = hidden_dim * (2 if bidirectional else 1)
+        self.output_dim = hidden_dim
 
     def forward(self, ids: torch.Tensor) -> torch.Tensor:
         """:param ids: (B, L) int64 dense ids
@@ -44,19 +38,8 @@ class TextEncoder(nn.Module):
         lengths = (ids != 0).sum(dim=1)
         steps = max(int(lengths.max()) if len(ids) else 1, 1)
         embedded = self.embedding(ids[:, :steps])
-        if self.bidirectional:
-            # Packed, so that the backward direction starts at each text's own last token, not at the padding.
-            packed = nn.utils.rnn.pack_padded_sequence(
-                embedded, lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False
-            )
-            out, _ = self.lstm(packed)
-            out, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=steps)
-        else:
-            out, _ = self.lstm(embedded)
+        out, _ = self.lstm(embedded)
         if self.pooling == "max":
             real = torch.arange(steps, device=ids.device)[None] < lengths.clamp(min=1)[:, None]
             return out.masked_fill(~real[..., None], float("-inf")).max(dim=1).values
-        last = out[torch.arange(len(ids), device=ids.device), (lengths - 1).clamp(min=0)]
-        if not self.bidirectional:
-            return last
-        return torch.cat([last[:, : self.hidden_dim], out[:, 0, self.hidden_dim :]], dim=1)
+        return out[torch.arange(len(ids), device=ids.device), (lengths - 1).clamp(min=0)]

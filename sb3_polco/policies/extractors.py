@@ -14,13 +14,10 @@ from torch import nn
 from sb3_polco.envs.constants import MAX_OBJECT_ID, VIEW_SIZE
 from sb3_polco.interpreter.cost_estimate import budget_mask
 from sb3_polco.interpreter.model import ConstraintInterpreter
-from sb3_polco.interpreter.own_cell import with_own_cell
 from sb3_polco.policies.polco_vec_env import (
     COST_LIMIT_KEY,
     COST_TOTAL_KEY,
     MASK_KEY,
-    MEMORY_KEY,
-    OWN_CELL_KEY,
     TIME_LEFT_KEY,
 )
 from sb3_polco.text import N_BUCKETS
@@ -41,14 +38,11 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
     """POLCO's policy network body (Fig. 7): environment embedding ⊕ M̂_C ⊕ M̂_B (7x7x5) -> CNN -> dense ->
     a 5-dim vector, concatenated with an embedding of ĥ_C.
 
-    The extractor hosts the constraint interpreter (frozen by default). With a frozen interpreter the masks
-    are read from the observation, where :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` put them at
-    rollout time; with ``freeze_interpreter=False`` M̂_C and ĥ_C are recomputed here from the view, the
-    remembered own cell, the mission and the carried LSTM memory, so policy gradients reach the interpreter.
+    The extractor hosts the constraint interpreter, frozen (the paper's setting): the masks are read from the
+    observation, where :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` put them at rollout time.
 
     :param observation_space: the observation space with the POLCO keys
     :param interpreter: the constraint interpreter, or ``None`` in ground-truth mode
-    :param freeze_interpreter: keep the interpreter's weights fixed
     :param use_mask: feed M̂_C (ablation "without M_C" when False: zeros instead)
     :param use_budget_mask: feed M̂_B (ablation "without M_B")
     :param use_threshold_embedding: concatenate the ĥ_C embedding (ablation "without h_C embedding")
@@ -69,7 +63,6 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
         self,
         observation_space: gym.spaces.Dict,
         interpreter: ConstraintInterpreter | None = None,
-        freeze_interpreter: bool = True,
         use_mask: bool = True,
         use_budget_mask: bool = True,
         use_threshold_embedding: bool = True,
@@ -93,9 +86,8 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
                 "sb3_polco.policies.PolcoVecEnv (PCPO and FPO do it for PolcoPolicy)"
             )
         self.interpreter = interpreter
-        self.freeze_interpreter = freeze_interpreter or interpreter is None
         if interpreter is not None:
-            interpreter.requires_grad_(not self.freeze_interpreter)
+            interpreter.requires_grad_(False)
         self.use_mask, self.use_budget_mask = use_mask, use_budget_mask
         self.use_threshold_embedding = use_threshold_embedding
         self.budget_clip, self.mask_threshold = budget_clip, mask_threshold
@@ -109,8 +101,6 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
     def masks(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(M̂_C (B, 7, 7), M̂_B (B, 7, 7), ĥ_C (B,))`` as the policy sees them (after the ablation switches)."""
         mask, cost_limit = observations[MASK_KEY], observations[COST_LIMIT_KEY][:, 0]
-        if not self.freeze_interpreter:
-            mask, cost_limit = self._recompute(observations)
         cost_total = observations[COST_TOTAL_KEY][:, 0]
         budget = budget_mask(mask, cost_total, cost_limit, self.mask_threshold).clamp(-self.budget_clip, self.budget_clip)
         if not self.use_mask:
@@ -118,19 +108,6 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
         if not self.use_budget_mask:
             budget = torch.zeros_like(budget)
         return mask, budget, cost_limit
-
-    def _recompute(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        interpreter = self.interpreter
-        ids = interpreter.dense_ids(observations["mission"].long())
-        types = with_own_cell(observations["image"][..., 0].long(), observations[OWN_CELL_KEY][:, 0].long())
-        text = interpreter.text_features(ids)
-        if interpreter.sequential:
-            h, c = observations[MEMORY_KEY].chunk(2, dim=1)
-            logits, _ = interpreter.mask_logits(types[None], text, (h[None].contiguous(), c[None].contiguous()))
-            logits = logits[0]
-        else:
-            logits = interpreter.mask_logits(types, text)
-        return torch.sigmoid(logits), interpreter.threshold(ids)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         mask, budget, cost_limit = self.masks(observations)

@@ -82,7 +82,6 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
     :param lr_schedule: learning rate schedule
     :param interpreter: the pre-trained interpreter: a file from ``polco pretrain``, a module, or a saved spec
     :param ground_truth: use the env's true M_C and h_C instead (Table 2(d)); no interpreter then
-    :param freeze_interpreter: keep the interpreter's weights fixed (the paper's setting)
     :param use_mask: ablation switch for the M̂_C input
     :param use_budget_mask: ablation switch for the M̂_B input
     :param use_threshold_embedding: ablation switch for the ĥ_C embedding
@@ -97,28 +96,29 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         lr_schedule: Schedule,
         interpreter: InterpreterLike = None,
         ground_truth: bool = False,
-        freeze_interpreter: bool = True,
         use_mask: bool = True,
         use_budget_mask: bool = True,
         use_threshold_embedding: bool = True,
         extractor_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
+        # Models saved by older versions record the interpreter's (always true) freezing.
+        if kwargs.pop("freeze_interpreter", True) is not True:
+            raise ValueError("PolcoPolicy: freeze_interpreter=False is gone; the interpreter is always frozen")
         if ground_truth and interpreter is not None:
             raise ValueError("PolcoPolicy: ground_truth=True uses the env's M_C and h_C; do not pass an interpreter")
         if not ground_truth and interpreter is None:
             raise ValueError("PolcoPolicy: pass interpreter=<file from `polco pretrain`> or ground_truth=True")
         module = resolve_interpreter(interpreter)
         self.ground_truth = ground_truth
-        self.polco_options = dict(interpreter=interpreter_spec(module), ground_truth=ground_truth,
-                                  freeze_interpreter=freeze_interpreter, use_mask=use_mask,
+        self.polco_options = dict(interpreter=interpreter_spec(module), ground_truth=ground_truth, use_mask=use_mask,
                                   use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
                                   extractor_kwargs=extractor_kwargs)
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
         kwargs.setdefault("share_features_extractor", False)  # see the class docstring
         kwargs["features_extractor_class"] = PolcoFeaturesExtractor
         kwargs["features_extractor_kwargs"] = dict(
-            interpreter=module, freeze_interpreter=freeze_interpreter, use_mask=use_mask,
+            interpreter=module, use_mask=use_mask,
             use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
             **(extractor_kwargs or {}),
         )
