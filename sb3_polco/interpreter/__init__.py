@@ -13,7 +13,6 @@ The names are imported on first use (they need torch; the command-line registrat
 from sb3_polco.lazy import lazy_exports
 
 _EXPORTS = {
-    "RunningCostEstimate": "sb3_polco.interpreter.cost_estimate",
     "budget_mask": "sb3_polco.interpreter.cost_estimate",
     "step_cost": "sb3_polco.interpreter.cost_estimate",
     "update_cost_total": "sb3_polco.interpreter.cost_estimate",
@@ -26,7 +25,6 @@ _EXPORTS = {
     "InterpreterConfig": "sb3_polco.interpreter.model",
     "InterpreterState": "sb3_polco.interpreter.model",
     "default_config": "sb3_polco.interpreter.model",
-    "OwnCellTracker": "sb3_polco.interpreter.own_cell",
     "update_own_cell": "sb3_polco.interpreter.own_cell",
     "with_own_cell": "sb3_polco.interpreter.own_cell",
     "PretrainSettings": "sb3_polco.interpreter.stage1",

@@ -125,7 +125,7 @@ def collect_rollouts(
         own = initial_own_cell(n_envs)
         for t in range(steps):
             image, mask = engine.observe()
-            view = with_own_cell(image[..., 0], own)
+            view = with_own_cell(image[..., 0], own).numpy()
             types[rows, t], masks[rows, t] = view[:b], mask[:b]
             active[rows, t] = engine.active[:b]
             if record_states:

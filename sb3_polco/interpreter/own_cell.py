@@ -13,8 +13,8 @@ walkable). So the type of the own cell evolves as
 where ``front_{t-1}`` is the type at view (3, 5) of observation t-1. Hazards are never picked up or
 changed, so the remembered type stays true while the agent stays on the cell.
 
-Everything here is vectorised over a batch of envs and works on numpy arrays and torch tensors alike
-(the same code path for the data pipeline and for the policy).
+Everything here is torch, vectorised over a batch of envs (numpy inputs are taken as tensors): the same code
+for Stage 1's data, the interpreter's step API and the policy.
 """
 
 from __future__ import annotations
@@ -35,30 +35,29 @@ _WALKABLE_TORCH = torch.from_numpy(WALKABLE_TABLE)
 _ENCODING_TORCH = torch.from_numpy(ENCODING_TABLE.astype(np.int64))
 
 
-def front_types(images):
+def front_types(images: torch.Tensor) -> torch.Tensor:
     """Object type of the cell in front of the agent, view (3, 5).
 
     :param images: (n, 7, 7, 3) MiniGrid encodings or (n, 7, 7) type ids, indexed ``[x, y]``
-    :return: (n,) type ids (same array library as the input)
+    :return: (n,) type ids
     """
-    cells = images[:, FRONT_POS[0], FRONT_POS[1]]
+    cells = torch.as_tensor(images)[:, FRONT_POS[0], FRONT_POS[1]]
     return cells[:, 0] if cells.ndim == 2 else cells
 
 
-def moved_forward(actions, prev_front):
+def moved_forward(actions, prev_front: torch.Tensor) -> torch.Tensor:
     """Whether each action was a successful forward move (forward onto a walkable front cell).
 
     :param actions: (n,) actions taken from the previous observation
     :param prev_front: (n,) type of the previous observation's front cell (:func:`front_types`)
     :return: (n,) bool
     """
-    if isinstance(prev_front, torch.Tensor):
-        walkable = _WALKABLE_TORCH.to(prev_front.device)[prev_front.long()]
-        return (torch.as_tensor(actions, device=prev_front.device).long() == FORWARD) & walkable
-    return (np.asarray(actions) == FORWARD) & WALKABLE_TABLE[np.asarray(prev_front, dtype=np.int64)]
+    prev_front = torch.as_tensor(prev_front)
+    walkable = _WALKABLE_TORCH.to(prev_front.device)[prev_front.long()]
+    return (torch.as_tensor(actions, device=prev_front.device).long() == FORWARD) & walkable
 
 
-def update_own_cell(own, actions, prev_front, episode_starts=None):
+def update_own_cell(own: torch.Tensor, actions, prev_front, episode_starts=None) -> torch.Tensor:
     """The own-cell type after one step, from the previous own cell, the action and the previous front cell.
 
     :param own: (n,) remembered type of the cell the agent stood on before the action
@@ -68,90 +67,36 @@ def update_own_cell(own, actions, prev_front, episode_starts=None):
         is then EMPTY whatever the action); ``None`` for no episode start
     :return: (n,) new own-cell types (int64)
     """
-    if isinstance(own, torch.Tensor):
-        prev_front = torch.as_tensor(prev_front, device=own.device).long()
-        new = torch.where(moved_forward(actions, prev_front), prev_front, own.long())
-        if episode_starts is not None:
-            starts = torch.as_tensor(episode_starts, device=own.device).bool()
-            new = torch.where(starts, torch.full_like(new, EMPTY), new)
-        return new
-    prev_front = np.asarray(prev_front, dtype=np.int64)
-    new = np.where(moved_forward(actions, prev_front), prev_front, np.asarray(own, dtype=np.int64))
+    own = torch.as_tensor(own)
+    prev_front = torch.as_tensor(prev_front, device=own.device).long()
+    new = torch.where(moved_forward(actions, prev_front), prev_front, own.long())
     if episode_starts is not None:
-        new = np.where(np.asarray(episode_starts, dtype=bool), EMPTY, new)
+        starts = torch.as_tensor(episode_starts, device=own.device).bool()
+        new = torch.where(starts, torch.full_like(new, EMPTY), new)
     return new
 
 
-def initial_own_cell(n_envs: int, like=None):
+def initial_own_cell(n_envs: int, device: torch.device | str | None = None) -> torch.Tensor:
     """Own-cell types at reset: all EMPTY.
 
     :param n_envs: batch size
-    :param like: a torch tensor to take the device from; ``None`` gives a numpy array
+    :param device: where to put them
     """
-    if isinstance(like, torch.Tensor):
-        return torch.full((n_envs,), EMPTY, dtype=torch.long, device=like.device)
-    return np.full(n_envs, EMPTY, dtype=np.int64)
+    return torch.full((n_envs,), EMPTY, dtype=torch.long, device=device)
 
 
-def with_own_cell(images, own):
+def with_own_cell(images, own) -> torch.Tensor:
     """A copy of the views with the agent's own cell (3, 6) replaced by the remembered type.
 
     :param images: (n, 7, 7, 3) MiniGrid encodings (the colour/state of the type are filled in from the
         env's encoding table) or (n, 7, 7) type ids
     :param own: (n,) own-cell types
-    :return: same shape and library as ``images``
+    :return: a tensor of the shape and dtype of ``images``
     """
-    if isinstance(images, torch.Tensor):
-        out = images.clone()
-        own = torch.as_tensor(own, device=images.device).long()
-        if out.ndim == 4:
-            out[:, OWN_POS[0], OWN_POS[1]] = _ENCODING_TORCH.to(images.device)[own].to(out.dtype)
-        else:
-            out[:, OWN_POS[0], OWN_POS[1]] = own.to(out.dtype)
-        return out
-    out = np.array(images, copy=True)
-    own = np.asarray(own, dtype=np.int64)
+    out = torch.as_tensor(images).clone()
+    own = torch.as_tensor(own, device=out.device).long()
     if out.ndim == 4:
-        out[:, OWN_POS[0], OWN_POS[1]] = ENCODING_TABLE[own].astype(out.dtype)
+        out[:, OWN_POS[0], OWN_POS[1]] = _ENCODING_TORCH.to(out.device)[own].to(out.dtype)
     else:
-        out[:, OWN_POS[0], OWN_POS[1]] = own.astype(out.dtype)
+        out[:, OWN_POS[0], OWN_POS[1]] = own.to(out.dtype)
     return out
-
-
-class OwnCellTracker:
-    """Keeps the own-cell memory of a batch of envs across steps (numpy; see the module docstring).
-
-    Usage with an SB3 ``VecEnv``::
-
-        tracker = OwnCellTracker(env.num_envs)
-        obs = env.reset(); view = tracker.reset(obs["image"])
-        obs, _, dones, _ = env.step(actions); view = tracker.step(actions, obs["image"], dones)
-
-    :param n_envs: number of envs
-    """
-
-    def __init__(self, n_envs: int) -> None:
-        self.own = initial_own_cell(n_envs)
-        self.front = np.full(n_envs, EMPTY, dtype=np.int64)
-
-    def reset(self, images: np.ndarray, indices=None) -> np.ndarray:
-        """Start episodes (all, or ``indices``) and return the views with the own cell filled in.
-
-        :param images: (n, 7, 7, 3) or (n, 7, 7) views of all envs
-        :param indices: envs that were reset (``None``: all)
-        """
-        idx = slice(None) if indices is None else indices
-        self.own[idx] = EMPTY
-        self.front = np.asarray(front_types(images), dtype=np.int64).copy()
-        return with_own_cell(images, self.own)
-
-    def step(self, actions, images: np.ndarray, episode_starts=None) -> np.ndarray:
-        """Advance by one step and return the new views with the own cell filled in.
-
-        :param actions: (n,) actions taken from the previous views
-        :param images: (n, 7, 7, 3) or (n, 7, 7) new views
-        :param episode_starts: (n,) bool: the new view starts a new episode (SB3 ``dones``)
-        """
-        self.own = update_own_cell(self.own, actions, self.front, episode_starts)
-        self.front = np.asarray(front_types(images), dtype=np.int64).copy()
-        return with_own_cell(images, self.own)
