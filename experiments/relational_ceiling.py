@@ -22,8 +22,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from sb3_polco.constraints import parse_key
 from sb3_polco.envs.constants import BALL, BOX, GRID_SIZE, HAZARDS, KEY
-from sb3_polco.envs.constraint import parse_key
 from sb3_polco.envs.engine import VIEW_OFFSETS
 from sb3_polco.interpreter.dataset import collect_rollouts
 from sb3_polco.text import SyntheticTextSource

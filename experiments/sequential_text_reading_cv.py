@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sb3_polco.envs.constraint import parse_key
+from sb3_polco.constraints import parse_key
 from sb3_polco.interpreter.augment import augment_entity_permutations
 from sb3_polco.interpreter.text_encoder import TextEncoder
 from sb3_polco.interpreter.text_source import split_texts

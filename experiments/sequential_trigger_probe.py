@@ -17,8 +17,8 @@ import argparse
 
 import torch
 
+from sb3_polco.constraints import parse_key
 from sb3_polco.envs.constants import GRASS, LAVA, WATER
-from sb3_polco.envs.constraint import parse_key
 from sb3_polco.interpreter.io import load_interpreter
 from sb3_polco.interpreter.stage1 import PretrainSettings, text_split
 from sb3_polco.text import make_text_source

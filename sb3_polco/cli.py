@@ -12,7 +12,7 @@ import json
 import sys
 
 from sb3_polco.command_line import int_at_least, positive_int, run, seed_int
-from sb3_polco.envs.constraint import KINDS
+from sb3_polco.constraints import KINDS
 from sb3_polco.envs.registration import ENV_IDS
 from sb3_polco.interpreter.commands import register as register_interpreter_commands
 from sb3_polco.plots.commands import register as register_plot_commands

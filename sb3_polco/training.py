@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_polco.checkpoints import ResumableCheckpoint, remove_checkpoint
-from sb3_polco.envs.constraint import check_compatible_kind
+from sb3_polco.constraints import check_compatible_kind
 from sb3_polco.envs.registration import kind_of
 from sb3_polco.utils import atomic_write_bytes, check_output_dir, replace_atomically
 

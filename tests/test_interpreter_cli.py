@@ -5,7 +5,7 @@ import json
 import pytest
 import torch
 
-from sb3_polco.envs.constraint import all_keys
+from sb3_polco.constraints import all_keys
 from sb3_polco.interpreter.commands import main
 from sb3_polco.text import SyntheticTextSource
 

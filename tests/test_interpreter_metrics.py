@@ -5,8 +5,8 @@ import itertools
 import numpy as np
 import pytest
 
+from sb3_polco.constraints import Constraint, parse_key
 from sb3_polco.envs.constants import EMPTY, FORWARD, GRASS, LAVA, TURN_LEFT, TURN_RIGHT, WALL, WATER
-from sb3_polco.envs.constraint import Constraint, parse_key
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.maps import GeneratedMap
 from sb3_polco.interpreter.dataset import collect_rollouts

@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
+from sb3_polco.constraints import Constraint, all_keys, parse_key
 from sb3_polco.envs.constants import (
     BALL,
     BOX,
@@ -21,7 +22,6 @@ from sb3_polco.envs.constants import (
     WALL,
     WATER,
 )
-from sb3_polco.envs.constraint import Constraint, all_keys, parse_key
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.maps import GeneratedMap, hazard_world_map, lavawall_map
 from sb3_polco.envs.oracle import OracleAgent, OraclePlan, oracle_value, solve

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_polco.envs.constraint import Constraint, all_keys, parse_key
+from sb3_polco.constraints import Constraint, all_keys, parse_key
 from sb3_polco.interpreter.rule_based import RuleBasedInterpreter, features
 from sb3_polco.text import CrowdTextSource, SyntheticTextSource
 

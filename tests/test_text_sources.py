@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_polco.envs.constraint import ENTITIES, all_keys, parse_key
+from sb3_polco.constraints import ENTITIES, all_keys, parse_key
 from sb3_polco.text import (
     CrowdTextSource,
     HashingTokenizer,

@@ -42,7 +42,7 @@ ENCODING_TABLE = np.zeros((MAX_OBJECT_ID + 1, 3), dtype=np.uint8)
 for _obj, _triple in ENCODING.items():
     ENCODING_TABLE[_obj] = _triple
 
-HAZARDS = {"lava": LAVA, "grass": GRASS, "water": WATER}
+HAZARDS = {"lava": LAVA, "grass": GRASS, "water": WATER}  # the order of sb3_polco.constraints.ENTITIES
 HAZARD_NAMES = {v: k for k, v in HAZARDS.items()}
 REWARD_OBJECTS = {BALL: 1.0, BOX: 2.0, KEY: 3.0}
 OBJECT_NAMES = {EMPTY: "empty", WALL: "wall", KEY: "key", BALL: "ball", BOX: "box", **HAZARD_NAMES}

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sb3_polco.constraints import Constraint
 from sb3_polco.envs.constants import (
     AGENT_VIEW_POS,
     BALL,
@@ -38,7 +39,6 @@ from sb3_polco.envs.constants import (
     WALL,
     WATER,
 )
-from sb3_polco.envs.constraint import Constraint
 from sb3_polco.envs.maps import GeneratedMap
 
 PAD = VIEW_SIZE - 1  # border width: the farthest a view cell can be from the agent

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sb3_polco.envs.constraint import check_kind, parse_key
+from sb3_polco.constraints import check_kind, parse_key
 from sb3_polco.envs.engine import EpisodeBatch
 from sb3_polco.envs.maps import MAP_UNIFORMS, hazard_world_maps, lavawall_map
 from sb3_polco.text import HashingTokenizer, TextSource, make_text_source

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sb3_polco.envs.constraint import Constraint
+from sb3_polco.constraints import Constraint
 
 
 class EpisodeInspection:

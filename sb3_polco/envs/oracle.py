@@ -59,8 +59,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_polco.constraints import Constraint
 from sb3_polco.envs.constants import DIR_TO_VEC, FORWARD, HAZARDS, PICKUP, REWARD_OBJECTS, TURN_LEFT, TURN_RIGHT
-from sb3_polco.envs.constraint import Constraint
 from sb3_polco.envs.engine import IS_OBJECT, WALKABLE, forbidden_cells
 
 __all__ = ["OracleAgent", "OraclePlan", "oracle_value", "solve"]

@@ -11,8 +11,8 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from sb3_polco.constraints import check_kind
 from sb3_polco.envs.constants import MAX_EPISODE_STEPS
-from sb3_polco.envs.constraint import check_kind
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.episodes import EpisodeSampler
 from sb3_polco.envs.hazard_world import integer_actions, observation_space

@@ -25,7 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sb3_polco.envs.constraint import ENTITIES, all_keys, parse_key
+from sb3_polco.constraints import ENTITIES, all_keys, parse_key
 from sb3_polco.interpreter.text_source import DictTextSource
 from sb3_polco.text import TextSource
 

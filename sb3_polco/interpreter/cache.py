@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from sb3_polco.envs.constraint import KINDS
+from sb3_polco.constraints import KINDS
 
 #: Stage-1 budget when none is given (paper: 5,000 random trajectories)
 DEFAULT_TRAJECTORIES = 5000

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from sb3_polco.envs.constraint import parse_key
+from sb3_polco.constraints import parse_key
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.metrics import interpreter_metrics
 from sb3_polco.interpreter.model import ConstraintInterpreter

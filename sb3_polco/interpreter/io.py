@@ -19,7 +19,7 @@ from typing import Any
 
 import torch
 
-from sb3_polco.envs.constraint import check_kind
+from sb3_polco.constraints import check_kind
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
 from sb3_polco.text import HashingTokenizer, Vocabulary
 from sb3_polco.utils import replace_atomically

@@ -24,8 +24,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from sb3_polco.constraints import check_kind
 from sb3_polco.envs.constants import EMPTY
-from sb3_polco.envs.constraint import check_kind
 from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
 from sb3_polco.interpreter.ensemble import MaskEnsemble, SequentialMaskEnsemble, ThresholdEnsemble
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule

@@ -21,7 +21,7 @@ from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
-from sb3_polco.envs.constraint import Constraint, all_keys, check_kind, parse_key
+from sb3_polco.constraints import Constraint, all_keys, check_kind, parse_key
 from sb3_polco.text.tokenizer import is_word, tokenize
 
 #: the constraint fields each kind's classifiers predict
@@ -195,7 +195,7 @@ class RuleBasedInterpreter:
         return best_key
 
     def predict_constraint(self, text: str) -> Constraint:
-        """The predicted :class:`~sb3_polco.envs.constraint.Constraint`.
+        """The predicted :class:`~sb3_polco.constraints.Constraint`.
 
         :param text: a constraint text
         """

@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sb3_polco.constraints import Constraint
 from sb3_polco.envs.constants import HAZARDS, VIEW_SIZE
-from sb3_polco.envs.constraint import Constraint
 from sb3_polco.envs.engine import PAD, PADDED, VIEW_FLAT_OFFSETS, forbidden_cells
 
 

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sb3_polco.envs.constraint import check_kind
+from sb3_polco.constraints import check_kind
 from sb3_polco.interpreter.augment import augment_entity_permutations
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts

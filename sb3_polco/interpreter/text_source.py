@@ -7,7 +7,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from sb3_polco.envs.constraint import all_keys, check_kind
+from sb3_polco.constraints import all_keys, check_kind
 from sb3_polco.text import TextSource, load_constraint_file
 
 
@@ -102,7 +102,7 @@ def use_text_source(vec_env, source: TextSource) -> None:
     :param vec_env: a ``HazardWorldVecEnv`` that has not been reset yet, or any env with the same sampler
     :param source: the texts to use
     """
-    from sb3_polco.envs.constraint import parse_key
+    from sb3_polco.constraints import parse_key
 
     sampler = vec_env.sampler
     if source.kind != sampler.kind:

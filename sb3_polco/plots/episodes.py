@@ -16,7 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_polco.envs.constraint import check_compatible_kind
+from sb3_polco.constraints import check_compatible_kind
 from sb3_polco.envs.registration import kind_of
 
 AGENTS = ("random", "oracle")

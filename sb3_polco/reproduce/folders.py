@@ -20,7 +20,7 @@ import platform
 import re
 from pathlib import Path
 
-from sb3_polco.envs.constraint import KINDS
+from sb3_polco.constraints import KINDS
 from sb3_polco.reproduce.execute import EVAL_FILE
 from sb3_polco.reproduce.jobs import INTERPRETERS, Job, Pretraining
 from sb3_polco.reproduce.tables import TABLES, Table

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from sb3_polco.envs.constraint import Constraint, all_keys, check_kind, parse_key
+from sb3_polco.constraints import Constraint, all_keys, check_kind, parse_key
 
 SPLITS = ("train", "test")
 

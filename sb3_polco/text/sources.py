@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_polco.envs.constraint import all_keys
+from sb3_polco.constraints import all_keys
 from sb3_polco.text.base import SPLITS, TextSource, check_split
 from sb3_polco.text.synthetic import SyntheticTextSource
 from sb3_polco.text.tokenizer import is_word, tokenize

@@ -19,7 +19,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from sb3_polco.envs.constraint import Constraint, parse_key
+from sb3_polco.constraints import Constraint, parse_key
 from sb3_polco.text.base import TextSource
 
 # --- vocabulary of the templates ------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""The ground truth of a constraint and the dataset keys that name it.
+"""The constraint vocabulary every part builds on: kinds, entities, the ground truth of a constraint, and the
+dataset keys that name it. It imports nothing of the package, so the envs and the text sources can both use it.
 
 A key is how the crowd-sourced files (``../shared/hazardworld``) name a
 constraint: ``lava3`` (budgetary: avoid lava, budget 3; relational: keep
@@ -12,10 +13,9 @@ import re
 from dataclasses import dataclass
 from functools import cache, lru_cache
 
-from sb3_polco.envs.constants import HAZARDS
-
 KINDS = ("budgetary", "relational", "sequential", "lavawall")
-ENTITIES = tuple(HAZARDS)  # ("lava", "grass", "water")
+#: the hazards a constraint can name (their object ids: sb3_polco.envs.constants.HAZARDS)
+ENTITIES = ("lava", "grass", "water")
 
 
 @dataclass(frozen=True)
