@@ -109,7 +109,7 @@ def test_the_memory_on_a_hand_built_trajectory():
         _, _, active = module(types, text, episode_starts=starts, return_active=True)
     p_active = torch.sigmoid(active[:, 0]).numpy()
     np.testing.assert_allclose(p_active[1:7], np.full(6, 0.1), rtol=1e-4)
-    assert p_active[0] < 1e-5 and p_active[7] > 0.999 and p_active[8] > 0.999  # the latch holds after the trigger
+    assert p_active[0] < 1e-5 and p_active[7] > 0.999 and p_active[8] > 0.999  # the memory holds after the trigger
     assert p_active[9] < 1e-5 and p_active[10] == pytest.approx(0.1, rel=1e-4)  # reset by the episode start
     # Stepping with the returned memory continues the sequence exactly.
     with torch.no_grad():

@@ -184,17 +184,6 @@ def register(subparsers) -> None:
     p.add_argument("--lr", type=float, default=None,
                    help="learning rate of the mask module (default: per kind, 1e-2; sequential 3e-3)")
     p.add_argument(
-        "--sequential-memory",
-        default=None,
-        choices=("cells", "latch", "visited"),
-        help="sequential: memory of the mask module (default visited: the trigger read from the text once per "
-             "object type stood on; latch: judged at every step; cells: the LSTM memory; see docs/INTERPRETER.md)",
-    )
-    p.add_argument(
-        "--conv-activation", choices=("relu", "leaky_relu"), default=None,
-        help="activation after the mask module's convolutions (default: leaky_relu for relational, else relu)",
-    )
-    p.add_argument(
         "--active-weight",
         type=float,
         default=1.0,

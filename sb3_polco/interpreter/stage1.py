@@ -38,10 +38,10 @@ from sb3_polco.text import TextSource, Vocabulary, make_text_source
 
 #: default number of epochs per kind (chosen on the validation part and the 10-minute budget)
 DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 12, "sequential": 8}
-#: default mask learning rate per kind: the sequential latch memory collapsed to "all allowed" at 1e-2
+#: default mask learning rate per kind: sequential memories collapsed to "all allowed" at 1e-2
 DEFAULT_LR = {"budgetary": 1e-2, "lavawall": 1e-2, "relational": 1e-2, "sequential": 3e-3}
 #: default of ``PretrainSettings.entity_permutations`` per kind: on where it won on the validation part
-#: (held-out train texts: sequential cell accuracy 0.972 -> 0.985, relational 0.947 -> 0.965; docs/INTERPRETER.md).
+#: (held-out train texts: sequential cell accuracy 0.972 -> 0.985, relational 0.947 -> 0.965; docs/CHANGES.md).
 #: Budgetary is already at 1.000 there, so nothing could be chosen for it.
 DEFAULT_ENTITY_PERMUTATIONS = {"budgetary": False, "lavawall": False, "relational": True, "sequential": True}
 
