@@ -14,7 +14,7 @@ from typing import Any
 RL_METRICS = ("J_R", "delta_C", "delta_RC")
 #: metrics of an interpreter table (``interpreter.metrics.interpreter_metrics`` keys): ACC ↑, AUC ↑, MSE ↓
 INTERPRETER_METRICS = ("acc", "auc", "mse")
-#: env steps of policy learning per run, unless ``--timesteps`` says otherwise (issue 5's budget; the paper
+#: env steps of policy learning per run, unless ``--timesteps`` says otherwise (the paper
 #: used 25M = 2,500 updates of 10,000 steps)
 DEFAULT_TIMESTEPS = 2_000_000
 
@@ -171,7 +171,7 @@ TABLES: dict[str, Table] = {
                     "interpreter; evaluated on HazardWorld-Lavawall-v0 (one lava wall with a one-cell gap, test-"
                     "split lava texts of h_C 0, 2, 4, the env's defaults). The J_R, Δ_C, Δ_RC columns over all "
                     "episodes are on Lavawall too."),
-        Table("learning_check", "issue 5", "POLCO against PN w/ TRPO on budgetary constraints at the same budget",
+        Table("learning_check", "the learning check", "POLCO against PN w/ TRPO on budgetary constraints at the same budget",
               (POLCO, PN_TRPO), "cost_limit", "h_C", env="HazardWorld-Budgetary-v0",
               notes="Both use the same Stage-1 interpreter. " + _SAME_EPISODES),
     )
