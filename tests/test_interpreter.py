@@ -304,3 +304,20 @@ def test_conv_activation(tmp_path):
     np.testing.assert_array_equal(loaded.predict(TEXTS[1], types)[0], leaky.predict(TEXTS[1], types)[0])
     with pytest.raises(ValueError, match="conv activation must be one of"):
         ConstraintInterpreter(dataclasses.replace(relu.config, conv_activation="tanh"), relu.vocabulary)
+
+
+@pytest.mark.parametrize("kind", ["budgetary", "relational", "sequential", "lavawall"])
+def test_one_mask_call_shape_for_every_kind(kind):
+    """(T, B, 7, 7) views, (B, ·) texts -> ((T, B, 7, 7) logits, memory); a kind without memory gives None and
+    scores every view on its own (the same logits as one view at a time)."""
+    torch.manual_seed(0)
+    model = ConstraintInterpreter(InterpreterConfig(kind), Vocabulary.build(TEXTS)).eval()
+    types = torch.as_tensor(np.random.default_rng(0).choice([EMPTY, LAVA, GRASS, WATER], size=(3, 2, 7, 7)))
+    text = model.text_features(model.dense_ids(torch.as_tensor(_obs(2, np.random.default_rng(1))["mission"])))
+    with torch.no_grad():
+        logits, memory = model.mask_logits(types, text)
+        assert logits.shape == (3, 2, 7, 7)
+        assert (memory is None) == (kind != "sequential")
+        if memory is None:
+            one, _ = model.mask_logits(types[1:2, 1:2], text[1:2])
+            torch.testing.assert_close(one[0, 0], logits[1, 1])

@@ -32,7 +32,7 @@ def predict_rollouts(model: ConstraintInterpreter, data: RolloutData, batch_traj
     :return: ``(probs (N, T, 7, 7) float32, cost_pred (N,) float32)``
     """
     model.eval()
-    n, steps = len(data), data.rollout_length
+    n = len(data)
     probs = np.zeros(data.masks.shape, dtype=np.float32)
     cost_pred = np.zeros(n, dtype=np.float32)
     for start in range(0, n, batch_trajectories):
@@ -41,13 +41,8 @@ def predict_rollouts(model: ConstraintInterpreter, data: RolloutData, batch_traj
         text = model.text_features(ids)
         cost_pred[rows] = model.threshold(ids).cpu().numpy()
         types = torch.from_numpy(data.types[rows]).to(model.device)
-        if model.sequential:
-            logits, _ = model.mask_logits(types.transpose(0, 1), text)
-            logits = logits.transpose(0, 1)
-        else:
-            b = types.shape[0]
-            logits = model.mask_logits(types.reshape(b * steps, 7, 7), text.repeat_interleave(steps, 0))
-            logits = logits.view(b, steps, 7, 7)
+        logits, _ = model.mask_logits(types.transpose(0, 1), text)  # (T, B, 7, 7): one pass per trajectory batch
+        logits = logits.transpose(0, 1)
         probs[rows] = torch.sigmoid(logits).cpu().numpy()
     return probs, cost_pred
 

@@ -353,18 +353,20 @@ class ConstraintInterpreter(nn.Module):
 
     # ---------------------------------------------------------------- masks
     def mask_logits(self, types: torch.Tensor, text: torch.Tensor, hidden=None, episode_starts=None):
-        """M̂_C logits.
+        """M̂_C logits over a sequence of views, in one call shape for every kind.
 
-        :param types: object types with the own cell filled in; (N, 7, 7) for non-sequential kinds,
-            (T, B, 7, 7) for sequential
-        :param text: (N, text_dim) or (B, text_dim) text vectors (:meth:`text_features`)
-        :param hidden: sequential only: memory state before the sequence
-        :param episode_starts: sequential only: (T, B) bool episode starts inside the sequence
-        :return: logits of the input's shape; sequential: ``(logits, hidden)``
+        :param types: (T, B, 7, 7) object types with the own cell filled in (T = 1 for single views)
+        :param text: (B, text_size) text vectors (:meth:`text_features`)
+        :param hidden: the memory before the sequence (``None``: empty; kinds without memory ignore it)
+        :param episode_starts: (T, B) bool episode starts inside the sequence (the memory is emptied there)
+        :return: ``(logits (T, B, 7, 7), memory after the sequence)``; the memory is ``None`` for kinds without one
         """
+        types = types.long()
         if self.sequential:
-            return self.mask_module(types.long(), text, hidden, episode_starts)
-        return self.mask_module(types.long(), text)
+            return self.mask_module(types, text, hidden, episode_starts)
+        steps, batch = types.shape[:2]
+        logits = self.mask_module(types.reshape(steps * batch, *types.shape[2:]), text.repeat(steps, 1))
+        return logits.view(steps, batch, *types.shape[2:]), None
 
     # ---------------------------------------------------------------- acting
     def initial_state(self, n_envs: int) -> InterpreterState:
@@ -442,14 +444,12 @@ class ConstraintInterpreter(nn.Module):
             cost_limit[starts] = self.threshold(ids)
 
         types = with_own_cell(_types(images), own)
-        hidden = None
-        if self.sequential:
+        memory = None
+        if state.hidden is not None:
             keep = (~starts).float().view(1, n, 1)
-            h, c = state.hidden
-            logits, hidden = self.mask_logits(types[None], text, (h * keep, c * keep))
-            logits = logits[0]
-        else:
-            logits = self.mask_logits(types, text)
+            memory = (state.hidden[0] * keep, state.hidden[1] * keep)
+        logits, hidden = self.mask_logits(types[None], text, memory)
+        logits = logits[0]
         return InterpreterState(
             own_cell=own,
             front=front_types(types).long(),
@@ -474,9 +474,6 @@ class ConstraintInterpreter(nn.Module):
         if types.ndim == 2:
             types = types[None]
         vec = self.text_features(ids).expand(len(types), -1)
-        if self.sequential:
-            logits, _ = self.mask_logits(types[None], vec)  # one step of N fresh episodes
-            logits = logits[0]
-        else:
-            logits = self.mask_logits(types, vec)
+        logits, _ = self.mask_logits(types[None], vec)  # one step of N fresh episodes
+        logits = logits[0]
         return torch.sigmoid(logits).cpu().numpy(), float(self.threshold(ids)[0])

@@ -165,7 +165,7 @@ def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajector
     target = torch.from_numpy(data.masks[r, t.ravel()]).float()
     ids = _dense_ids(model, data.missions[rows], word_dropout)
     text = model.text_features(ids).repeat_interleave(steps_per_trajectory, 0)
-    logits = model.mask_logits(types, text)
+    logits = model.mask_logits(types[None], text)[0][0]
     return F.binary_cross_entropy_with_logits(logits, target), ids
 
 
