@@ -36,7 +36,7 @@ def available_cores() -> int:
 def default_threads(workers: int = 1) -> int:
     """Torch intra-op threads for one of ``workers`` training runs sharing this machine: the cores are split between
     the runs, and each run's update uses two threads of its own (the critic fit beside the policy step, see
-    ``PCPO.train``), so a run gets half of its share. On the 2-core machine: 1."""
+    ``CostTRPO.train``), so a run gets half of its share. On the 2-core machine: 1."""
     return max(1, available_cores() // max(1, workers) // 2)
 
 

@@ -24,7 +24,7 @@ well). The names registered (:data:`~sb3_polco.zoo_config.FILE_ALGOS`) are those
 
 ``pcpo_cf`` and ``trpo_cf`` are the same classes under names of their own, so that the CF runs get their own
 ``logs/<algo>/`` folders and curves in rl-zoo's plots. Note that ``trpo`` **replaces** rl-zoo's ``trpo``
-(sb3-contrib's TRPO) in the launcher's process: sb3_polco's TRPO is PCPO with the projection switched off, which
+(sb3-contrib's TRPO) in the launcher's process: sb3_polco's TRPO, PCPO's unprojected sibling, which
 also logs the cost metrics, takes ``"PolcoPolicy"`` and runs rl-zoo's own ``MlpPolicy`` TRPO configs.
 
 Before ``train`` hands over to rl-zoo, the launcher
