@@ -61,6 +61,7 @@ import numpy as np
 import yaml
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs
 from sb3_polco.interpreter.cache import DEFAULT_TRAJECTORIES, cache_dir, pretrained_interpreter
 from sb3_polco.zoo_config import (
     FILE_ALGOS,
@@ -131,37 +132,35 @@ def cost_aware(argv: list[str]):
 
 
 class EpisodeCostReport(VecEnvWrapper):
-    """A VecEnv wrapper for rl-zoo's ``enjoy``: sums ``info["cost"]`` per episode beside the rewards enjoy counts,
-    prints each episode's cost and limit where enjoy prints its reward (one env, ``--verbose`` > 0), and when enjoy
-    closes the env, J_C, Δ_C = J_C − h_C and the share of violating episodes (after enjoy's "Mean reward")."""
+    """A VecEnv wrapper for rl-zoo's ``enjoy``: tracks each episode's cost beside the rewards enjoy counts
+    (:class:`~sb3_polco.algos.common.costs.EpisodeCostTracker`), prints it with its limit where enjoy prints its
+    reward (one env, ``--verbose`` > 0), and when enjoy closes the env, J_C, Δ_C = J_C − h_C and the share of
+    violating episodes (after enjoy's "Mean reward")."""
 
     def __init__(self, venv: VecEnv, verbose: int = 1):
         super().__init__(venv)
         self.verbose = verbose
-        self.running = np.zeros(venv.num_envs)
-        self.costs: list[float] = []
-        self.excess: list[float] = []
+        self.tracker = EpisodeCostTracker(venv.num_envs, window=None)  # every episode enjoy plays
 
     def reset(self):
-        self.running[:] = 0.0
+        self.tracker.running_cost[:] = 0.0
+        self.tracker.running_length[:] = 0
         return self.venv.reset()
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
-        self.running += [float(info.get("cost", 0.0)) for info in infos]
-        for i in np.flatnonzero(dones):
-            limit = float(infos[i].get("cost_limit", 0.0))
-            self.costs.append(float(self.running[i]))
-            self.excess.append(self.running[i] - limit)
-            if self.verbose > 0 and self.num_envs == 1:
-                print(f"Episode Cost: {self.running[i]:.2f} (limit {limit:g})")
-            self.running[i] = 0.0
+        finished = len(self.tracker.episodes)
+        self.tracker.update(read_costs(infos), read_cost_limits(infos), dones)
+        if self.verbose > 0 and self.num_envs == 1:
+            for episode in list(self.tracker.episodes)[finished:]:
+                print(f"Episode Cost: {episode.cost:.2f} (limit {episode.limit:g})")
         return obs, rewards, dones, infos
 
     def close(self) -> None:
-        if self.verbose > 0 and self.costs:
-            excess = np.asarray(self.excess)
-            print(f"Mean cost (J_C): {np.mean(self.costs):.2f} +/- {np.std(self.costs):.2f}; "
+        if self.verbose > 0 and self.tracker.episodes:
+            costs = np.array([episode.cost for episode in self.tracker.episodes])
+            excess = costs - np.array([episode.limit for episode in self.tracker.episodes])
+            print(f"Mean cost (J_C): {costs.mean():.2f} +/- {costs.std():.2f}; "
                   f"Delta_C (J_C - h_C): {excess.mean():+.2f}; violating episodes: {np.mean(excess > 0):.0%}")
         self.venv.close()
 
@@ -174,10 +173,7 @@ def enjoy_with_costs(argv: list[str]):
 
     from sb3_polco.envs.registration import ENV_IDS
 
-    parser = argparse.ArgumentParser(add_help=False)
-    parser.add_argument("--env", default="CartPole-v1")
-    parser.add_argument("--verbose", type=int, default=1)
-    known, _ = parser.parse_known_args(argv)
+    known = _pre_parse(argv)
     if known.env not in ENV_IDS:
         yield
         return
@@ -194,7 +190,8 @@ def enjoy_with_costs(argv: list[str]):
 
 
 def _pre_parse(argv: list[str]) -> argparse.Namespace:
-    """The rl-zoo ``train`` arguments the launcher needs before rl-zoo sees them (same names and defaults)."""
+    """The rl-zoo ``train`` / ``enjoy`` arguments the launcher needs before rl-zoo sees them (same names and
+    defaults)."""
     from rl_zoo3.utils import StoreDict
 
     parser = argparse.ArgumentParser(add_help=False)
@@ -203,6 +200,7 @@ def _pre_parse(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("-conf", "--conf-file", default=None)
     parser.add_argument("--env-kwargs", type=str, nargs="+", action=StoreDict, default=None)
     parser.add_argument("-params", "--hyperparams", type=str, nargs="+", action=StoreDict, default=None)
+    parser.add_argument("--verbose", type=int, default=1)
     known, _ = parser.parse_known_args(argv)
     return known
 
