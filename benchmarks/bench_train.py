@@ -40,7 +40,7 @@ METHODS = {"POLCO": ("pcpo", "PolcoPolicy"), "PN w/ TRPO": ("trpo", "PolcoPolicy
 
 def worker(args: argparse.Namespace) -> None:
     """One measurement, in its own process: print ``{"steps_per_s": ...}``."""
-    from sb3_polco import training
+    from sb3_polco.cli import training
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
 
     if hasattr(training, "build_model"):  # else a checkout from before it (--baseline): torch's own set-up
@@ -97,7 +97,7 @@ def _minigrid_steps_per_s(n_steps: int = 20_000) -> float:
     import gymnasium as gym
     import minigrid  # noqa: F401  (registers the MiniGrid ids)
 
-    from sb3_polco.bench import _time_single
+    from sb3_polco.cli.bench import _time_single
 
     return _time_single(gym.make("MiniGrid-LavaCrossingS9N1-v0"), n_steps, seed=0)
 

@@ -59,8 +59,8 @@ def main() -> None:
 
     threads = configure_torch()
     from sb3_polco.algos.common.surrogates import POLICY_CHUNK_SIZE
+    from sb3_polco.cli.training import TrainSettings, build_model
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
-    from sb3_polco.training import TrainSettings, build_model
 
     with tempfile.TemporaryDirectory() as out:
         settings = TrainSettings(data_dir=args.data_dir, interpreter=args.interpreter, out=out)

@@ -33,8 +33,8 @@ def main() -> None:
 
     import torch
 
+    from sb3_polco.cli.training import load_model
     from sb3_polco.evaluation import evaluate_vec
-    from sb3_polco.training import load_model
 
     per_text = defaultdict(list)
     for path, seed in zip(args.model, args.seed):

@@ -33,7 +33,7 @@ _EXPORTS = {
     "ConstraintFusionPolicy": "sb3_polco.policies",
     "PolcoPolicy": "sb3_polco.policies",
     "PolcoVecEnv": "sb3_polco.policies",
-    "default_hyperparameters": "sb3_polco.training",
+    "default_hyperparameters": "sb3_polco.algos.defaults",
 }
 
 

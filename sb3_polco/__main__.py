@@ -1,5 +1,5 @@
 import sys
 
-from sb3_polco.cli import main
+from sb3_polco.cli.main import main
 
 sys.exit(main())

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from sb3_polco.bench import bench_env, format_table
-from sb3_polco.cli import main
+from sb3_polco.cli.bench import bench_env, format_table
+from sb3_polco.cli.main import main
 
 
 def test_rollout_oracle_json(capsys):

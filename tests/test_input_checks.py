@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import sb3_polco  # noqa: F401 (registers the envs)
-from sb3_polco.cli import main
+from sb3_polco.cli.main import main
 from sb3_polco.constraints import all_keys
 from sb3_polco.envs.vec_env import HazardWorldVecEnv
 from sb3_polco.text.sources import TextDataError, load_constraint_file

@@ -1,12 +1,12 @@
-"""``polco pretrain`` / ``polco interpreter-eval`` (registered by sb3_polco.interpreter.commands)."""
+"""``polco pretrain`` / ``polco interpreter-eval`` (registered by sb3_polco.cli.interpreter_commands)."""
 
 import json
 
 import pytest
 import torch
 
+from sb3_polco.cli.interpreter_commands import main
 from sb3_polco.constraints import all_keys
-from sb3_polco.interpreter.commands import main
 from sb3_polco.text import SyntheticTextSource
 
 

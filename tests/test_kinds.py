@@ -3,9 +3,9 @@ interpreter is reused only when its Stage-1 settings are the run's."""
 
 import pytest
 
-from sb3_polco.cli import main
+from sb3_polco.cli.main import main
+from sb3_polco.cli.training import TrainSettings, load_model, train
 from sb3_polco.constraints import check_compatible_kind
-from sb3_polco.training import TrainSettings, load_model, train
 
 SYNTHETIC = ["--text-source", "synthetic"]
 

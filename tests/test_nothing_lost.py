@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from sb3_polco.cli import main
+from sb3_polco.cli.main import main
 
 
 def _one_line_error(capsys, *fragments):
@@ -64,7 +64,7 @@ def test_rollout_png_is_not_replaced(tmp_path, capsys):
 
 def test_plot_curves_writes_the_format_its_name_says(tmp_path, capsys):
     pytest.importorskip("matplotlib")
-    from sb3_polco.training import TrainSettings, train
+    from sb3_polco.cli.training import TrainSettings, train
 
     run = tmp_path / "run"
     train(TrainSettings(ground_truth=True, n_envs=2, timesteps=64, eval_episodes=2, text_source="synthetic",

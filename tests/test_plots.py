@@ -15,6 +15,7 @@ from tensorboard.backend.event_processing.event_file_loader import EventFileLoad
 import sb3_polco  # noqa: F401  (registers the envs)
 from sb3_polco import PCPO, TRPO, HazardWorldVecEnv
 from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback, hyperparameter_markdown
+from sb3_polco.cli.training import TrainSettings
 from sb3_polco.envs.rendering import view_cells
 from sb3_polco.interpreter.io import save_interpreter
 from sb3_polco.interpreter.model import ConstraintInterpreter, default_config
@@ -26,7 +27,6 @@ from sb3_polco.plots.episode_video import VideoWriter, overlay_mask, render_epis
 from sb3_polco.plots.episodes import make_actor, make_env, record_episode
 from sb3_polco.plots.masks import plot_masks, render_view
 from sb3_polco.text import SyntheticTextSource, Vocabulary
-from sb3_polco.training import TrainSettings
 
 BUDGETARY = "HazardWorld-Budgetary-v0"
 TINY = dict(n_steps=10, batch_size=20, seed=0)  # 2 envs x 10 steps per update

@@ -11,11 +11,11 @@ import sys
 
 import pytest
 
+from sb3_polco.cli.training import TrainSettings
 from sb3_polco.reproduce import JobsFailed, Options, get_table, run
 from sb3_polco.reproduce.commands import main
 from sb3_polco.reproduce.jobs import expand
 from sb3_polco.reproduce.transport import pack, unpack
-from sb3_polco.training import TrainSettings
 
 TINY = dict(timesteps=32, n_envs=4, eval_episodes=8, text_source="synthetic", algo_kwargs={"n_steps": 8, "batch_size": 32},
             pretrain_trajectories=4, pretrain_epochs=1, pretrain_rollout_length=20)
@@ -230,14 +230,14 @@ def _copy(tiny_run, tmp_path):
 
 def test_a_failed_job_is_reported_moved_aside_and_redone(tiny_run, tmp_path, monkeypatch):
     out = _copy(tiny_run, tmp_path)
-    import sb3_polco.training
+    import sb3_polco.cli.training
 
     def crash(settings, **kwargs):
         (out / settings.out).mkdir(parents=True)
         (out / settings.out / "run.json").write_text("{}")
         raise RuntimeError("killed mid-run")
 
-    monkeypatch.setattr(sb3_polco.training, "train", crash)
+    monkeypatch.setattr(sb3_polco.cli.training, "train", crash)
     with pytest.raises(JobsFailed, match="table2a/pn-trpo-s2"):
         run("table2a", tiny(methods=["rw", "pn-trpo"], seeds=[0, 1, 2]), out=out, log=None)
     results = json.loads((out / "table2a" / "results.json").read_text())

@@ -1,5 +1,5 @@
 """Kill and resume: a run SIGKILLed after a checkpoint, resumed with ``polco train --resume``, ends with the very
-parameters of the uninterrupted run (sb3_polco/checkpoints.py)."""
+parameters of the uninterrupted run (sb3_polco/cli/checkpoints.py)."""
 
 import json
 import os
@@ -10,8 +10,8 @@ import pytest
 import torch as th
 
 from sb3_polco import PCPO
-from sb3_polco.cli import main
-from sb3_polco.training import TrainSettings, resume, train
+from sb3_polco.cli.main import main
+from sb3_polco.cli.training import TrainSettings, resume, train
 
 SETTINGS = dict(ground_truth=True, n_envs=2, timesteps=256, eval_episodes=2, text_source="synthetic",
                 algo_kwargs={"n_steps": 16, "batch_size": 32}, checkpoint_every=3)
@@ -21,7 +21,7 @@ SETTINGS = dict(ground_truth=True, n_envs=2, timesteps=256, eval_episodes=2, tex
 KILLED = """
 import os, signal, sys, torch
 from stable_baselines3.common.callbacks import BaseCallback
-from sb3_polco.training import TrainSettings, train
+from sb3_polco.cli.training import TrainSettings, train
 torch.set_num_threads(1)
 
 class Kill(BaseCallback):

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from sb3_polco import runtime
-from sb3_polco.training import TrainSettings
+from sb3_polco.cli.training import TrainSettings
 
 PRINT_POLICY = "import os, sb3_polco; print(os.environ.get('OMP_WAIT_POLICY'))"
 
@@ -64,7 +64,7 @@ def test_cuda_without_a_gpu_is_refused_before_anything_runs(tmp_path):
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 def test_training_on_cuda_runs_end_to_end(tmp_path):
-    from sb3_polco.training import train
+    from sb3_polco.cli.training import train
 
     summary = train(TrainSettings(ground_truth=True, timesteps=2_000, n_envs=4, eval_episodes=8, device="cuda",
                                   out=str(tmp_path / "run")), progress=False)
@@ -73,7 +73,7 @@ def test_training_on_cuda_runs_end_to_end(tmp_path):
 
 def test_the_command_line_starts_without_torch():
     """`polco --help` must not load torch (seconds): the packages import their heavy names on first use."""
-    code = "import sys, sb3_polco, sb3_polco.cli; sb3_polco.cli.build_parser(); assert 'torch' not in sys.modules"
+    code = "import sys, sb3_polco, sb3_polco.cli.main; sb3_polco.cli.build_parser(); assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
 
 

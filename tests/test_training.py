@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from sb3_polco import PCPO, TRPO
-from sb3_polco.training import TrainSettings, continuation_seed, train
+from sb3_polco.cli.training import TrainSettings, continuation_seed, train
 
 TINY = dict(n_envs=2, timesteps=64, eval_episodes=2, text_source="synthetic")
 

@@ -13,11 +13,12 @@ import yaml
 from conftest import gym_patches_undone as _gym_patches_undone
 
 from sb3_polco import FPO, PCPO, TRPO
-from sb3_polco.cli import _train_settings as train_settings
-from sb3_polco.cli import build_parser, main
+from sb3_polco.algos.defaults import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, PCPO_CONSTRAINT_KWARGS
+from sb3_polco.cli.main import _train_settings as train_settings
+from sb3_polco.cli.main import build_parser, main
+from sb3_polco.cli.training import TrainSettings
 from sb3_polco.envs.registration import ENV_IDS, kind_of
-from sb3_polco.training import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, PCPO_CONSTRAINT_KWARGS, TrainSettings
-from sb3_polco.zoo_config import (
+from sb3_polco.zoo.config import (
     FILE_ALGOS,
     LinearSchedule,
     PretrainedInterpreter,
@@ -243,7 +244,7 @@ def test_rl_zoo_string_forms():
 # The rl-zoo launcher
 # ----------------------------------------------------------------------------------------------------------------
 def test_zoo_without_rl_zoo_names_the_extra(monkeypatch, capsys):
-    from sb3_polco import zoo
+    from sb3_polco.zoo import launcher as zoo
 
     monkeypatch.setitem(sys.modules, "rl_zoo3", None)  # import rl_zoo3 -> ModuleNotFoundError
     assert zoo.main(["train", "--algo", "pcpo"]) == 2
@@ -277,7 +278,7 @@ def test_rl_zoo_gym_patches_do_not_leak():
 
 def test_zoo_checks_the_config_before_rl_zoo(tmp_path, capsys):
     pytest.importorskip("rl_zoo3")
-    from sb3_polco import zoo
+    from sb3_polco.zoo import launcher as zoo
 
     conf = _tiny_config(tmp_path / "pcpo.yml", policy_kwargs={})
     argv = ["train", "--algo", "pcpo", "--env", BUDGETARY, "-conf", str(conf), "-f", str(tmp_path / "logs")]
@@ -336,7 +337,7 @@ def test_zoo_train_saves_a_model(zoo_run):
 
 
 def test_zoo_reuses_the_cached_interpreter_and_enjoys(zoo_run, monkeypatch):
-    from sb3_polco import zoo
+    from sb3_polco.zoo import launcher as zoo
 
     tmp, conf, _ = zoo_run
     monkeypatch.setenv("POLCO_CACHE_DIR", str(tmp / "cache"))
@@ -380,8 +381,9 @@ def test_cost_aware_classes_are_put_back():
     from rl_zoo3 import exp_manager
     from stable_baselines3.common import env_util
 
-    from sb3_polco import CostMonitor, zoo
-    from sb3_polco.zoo_tuning import SampledCostEvalCallback
+    from sb3_polco import CostMonitor
+    from sb3_polco.zoo import launcher as zoo
+    from sb3_polco.zoo.tuning import SampledCostEvalCallback
 
     before = exp_manager.EvalCallback, env_util.Monitor
     with zoo.cost_aware(["--algo", "pcpo", "--env", BUDGETARY]) as on:

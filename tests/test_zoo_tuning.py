@@ -1,4 +1,4 @@
-"""rl-zoo's -optimize for sb3_polco's algorithms (sb3_polco/zoo_tuning.py): samplers, the Δ_RC objective, and one
+"""rl-zoo's -optimize for sb3_polco's algorithms (sb3_polco/zoo/tuning.py): samplers, the Δ_RC objective, and one
 tiny study through the launcher."""
 
 import os
@@ -11,7 +11,7 @@ from conftest import gym_patches_undone
 
 from sb3_polco import PCPO
 from sb3_polco.envs.vec_env import HazardWorldVecEnv
-from sb3_polco.zoo_tuning import BATCH_STEPS, CostTrialEvalCallback, register_tuning, sample_params
+from sb3_polco.zoo.tuning import BATCH_STEPS, CostTrialEvalCallback, register_tuning, sample_params
 
 optuna = pytest.importorskip("optuna")
 

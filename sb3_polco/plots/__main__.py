@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sb3_polco.command_line import run
+from sb3_polco.cli.arguments import run
 from sb3_polco.plots.commands import register
 
 

@@ -12,11 +12,10 @@ import functools
 import json
 import sys
 
-from sb3_polco.command_line import positive_int, seed_int
+from sb3_polco.algos.defaults import ALGOS
+from sb3_polco.cli.arguments import positive_int, seed_int
 from sb3_polco.envs.registration import ENV_IDS
 from sb3_polco.utils import check_output_file
-
-ALGOS = ("pcpo", "trpo", "fpo")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -64,8 +63,8 @@ def _load_agent(args: argparse.Namespace):
         return args.agent
     if not Path(args.model).is_file():
         raise FileNotFoundError(f"model file {args.model!r} not found")
+    from sb3_polco.cli.training import load_model
     from sb3_polco.envs.registration import kind_of
-    from sb3_polco.training import load_model
 
     return load_model(args.algo, args.model, kind=kind_of(args.env), unsafe_pickle=args.unsafe_pickle)
 

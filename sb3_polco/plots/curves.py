@@ -1,6 +1,6 @@
 """Learning curves like the paper's Fig. 11: reward, cost violation, cost and episode length over policy updates.
 
-Each method is a group of run folders (one per seed) as :func:`sb3_polco.training.train` writes them, each with a
+Each method is a group of run folders (one per seed) as :func:`sb3_polco.cli.training.train` writes them, each with a
 ``tb/`` folder of TensorBoard event files; the curves are the mean over the seeds with a ± one standard deviation
 band.
 """

@@ -7,7 +7,7 @@ import argparse
 import sys
 import textwrap
 
-from sb3_polco.command_line import int_at_least, positive_int, run
+from sb3_polco.cli.arguments import int_at_least, positive_int, run
 from sb3_polco.reproduce.tables import TABLES
 
 #: argparse type of a seed: a non-negative integer

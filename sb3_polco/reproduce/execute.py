@@ -86,7 +86,7 @@ def _run_job(job: Job) -> None:
     start = time.perf_counter()
     if not (folder / EVAL_FILE).exists():
         if job.method.job_type == "train":
-            from sb3_polco.training import TrainSettings, train
+            from sb3_polco.cli.training import TrainSettings, train
 
             train(TrainSettings(**job.settings), progress=False, log=lambda message: None)
         elif job.method.job_type == "evaluate":
@@ -122,7 +122,7 @@ def _evaluate_agent(job: Job, folder: Path) -> None:
 
 
 def _evaluate_model(job: Job, folder: Path) -> None:
-    from sb3_polco.training import load_model
+    from sb3_polco.cli.training import load_model
 
     model = load_model(job.settings["algo"], folder / "model.zip", kind=job.evaluation["kind"])
     summary, seconds = _evaluate(model, job.evaluation)

@@ -5,7 +5,7 @@
 # (see zoo_configs/README.md and docs/ZOO.md).
 #
 # Where the values come from:
-# - sb3_polco/training.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
+# - sb3_polco/algos/defaults.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
 #   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps),
 #   COST_ALGO_KWARGS (cost_gamma, cost_gae_lambda), n_steps = 10000 // n_envs;
 # - the paper's Table 4: gamma 0.99, GAE lambda 0.95, gamma_C 1.0, lambda_C 0.9, batches of 10,000 env
@@ -35,7 +35,7 @@ HazardWorld-Budgetary-v0:
   cost_gamma: 1.0
   cost_gae_lambda: 0.9
   projection: kl
-  constraint: relative  # mean of (J_C - h_C) / (h_C + 1) <= -0.6: sb3_polco/training.py, PCPO_CONSTRAINT_KWARGS
+  constraint: relative  # mean of (J_C - h_C) / (h_C + 1) <= -0.6: sb3_polco/algos/defaults.py, PCPO_CONSTRAINT_KWARGS
   cost_limit_margin: 0.6
 
 HazardWorld-Relational-v0:

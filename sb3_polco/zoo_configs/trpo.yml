@@ -5,7 +5,7 @@
 # (see zoo_configs/README.md and docs/ZOO.md).
 #
 # Where the values come from:
-# - sb3_polco/training.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
+# - sb3_polco/algos/defaults.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
 #   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps), n_steps = 10000 // n_envs;
 # - the paper's Table 4: gamma 0.99, GAE lambda 0.95, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);

@@ -369,7 +369,7 @@ class CostTRPO(TRPO):
         Seed everything from ``seed`` (Python, numpy, torch, the action space, the envs) and start new episodes in
         every env, with fresh episode-cost trackers: the state of the run after this call depends only on the model
         (parameters, optimiser, counters) and ``seed``, which is what makes a resumed run the same as an
-        uninterrupted one (:mod:`sb3_polco.checkpoints`). The episodes in progress are cut short, as at the end of
+        uninterrupted one (:mod:`sb3_polco.cli.checkpoints`). The episodes in progress are cut short, as at the end of
         a rollout (rewards and costs bootstrapped from the critics).
         """
         self.set_random_seed(seed)

@@ -123,7 +123,7 @@ def hyperparameter_markdown(model, settings: Any = None) -> str:
     """The text summary: sections Algorithm, Policy, Interpreter (PolcoPolicy with a learned one) and Run settings.
 
     :param model: an SB3 model
-    :param settings: the run settings (e.g. :class:`sb3_polco.training.TrainSettings`, or a dict), or ``None``
+    :param settings: the run settings (e.g. :class:`sb3_polco.cli.training.TrainSettings`, or a dict), or ``None``
     """
     interpreter = getattr(model.policy, "interpreter", None)
     if interpreter is None:
@@ -144,7 +144,7 @@ class HyperparameterSummaryCallback(BaseCallback):
     there even if training stops in the first rollout. Without TensorBoard output (no ``tensorboard_log``) it does
     nothing.
 
-    :param settings: the run settings to add (a dataclass such as :class:`sb3_polco.training.TrainSettings`, or a
+    :param settings: the run settings to add (a dataclass such as :class:`sb3_polco.cli.training.TrainSettings`, or a
         mapping), or ``None``
     :param tag: the text summary's tag
     :param hparams_tab: also record an :class:`HParam` for the HPARAMS tab

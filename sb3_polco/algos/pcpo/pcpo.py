@@ -38,7 +38,7 @@ class PCPO(CostTRPO):
 
     The arguments shared with TRPO have sb3-contrib's defaults (the paper uses ``target_kl=1e-3``, ``gamma=0.99``,
     ``gae_lambda=0.95`` and a batch of 10,000 steps); ``polco train``'s are in
-    :func:`sb3_polco.training.default_hyperparameters`.
+    :func:`sb3_polco.algos.defaults.default_hyperparameters`.
 
     :param projection: ``"kl"`` (project in the Fisher norm, L = H) or ``"l2"`` (Euclidean, L = I)
     :param recovery_kl_factor: an infeasible (recovery) step may reach a KL of at most

@@ -1,6 +1,6 @@
 """Pieces shared by the ``polco`` command line and the sub-packages' own ``python -m`` entry points.
 
-Kept apart from :mod:`sb3_polco.cli`, which imports the sub-packages' ``register`` functions: importing it from
+Kept apart from :mod:`sb3_polco.cli.main`, which imports the sub-packages' ``register`` functions: importing it from
 them would be circular.
 """
 

@@ -13,7 +13,7 @@ A file maps env ids to entries, as rl-zoo's ``hyperparams/<algo>.yml`` does::
 
 rl-zoo reads ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``env_kwargs`` and ``callback`` itself and
 passes every other key to the algorithm's constructor. :func:`load_train_kwargs` does the same for
-:class:`~sb3_polco.training.TrainSettings` (``n_timesteps`` -> ``timesteps``, the rest -> ``algo_kwargs``). Every
+:class:`~sb3_polco.cli.training.TrainSettings` (``n_timesteps`` -> ``timesteps``, the rest -> ``algo_kwargs``). Every
 value is checked before anything runs: a bad one raises :class:`ZooConfigError` (a ``ValueError``) naming the
 file, the entry, the key, the value and the expected form.
 
@@ -42,9 +42,10 @@ from typing import Any, Literal, get_args, get_origin
 
 import yaml
 
+from sb3_polco.algos.defaults import ALGOS
+from sb3_polco.cli.training import POLICIES
 from sb3_polco.envs.registration import kind_of
 from sb3_polco.interpreter.cache import PretrainedInterpreter
-from sb3_polco.training import ALGOS, POLICIES
 
 #: config file name (without ``.yml``) -> algorithm. The names are also the rl-zoo ``--algo`` names that
 #: :mod:`sb3_polco.zoo` registers, so that each method's runs land in their own ``logs/<name>/`` folder.
@@ -366,7 +367,7 @@ def _check_algo_value(check: _Checker, key: str, value: Any, param: inspect.Para
 
 def algo_parameters(algo: str) -> dict[str, inspect.Parameter]:
     """The constructor arguments of an algorithm that a config file may set (its hyperparameters)."""
-    from sb3_polco.training import algorithm_class
+    from sb3_polco.algos.defaults import algorithm_class
 
     params = inspect.signature(algorithm_class(algo).__init__).parameters
     return {name: p for name, p in params.items()
@@ -510,7 +511,7 @@ def _check_key(check: _Checker, key: str, value: Any, params: dict, out: dict, f
 def check_entry(
     entry: dict[str, Any], env_id: str, algo: str, where: Callable[[str], str], for_zoo: bool = False
 ) -> dict[str, Any]:
-    """Check one entry and return the :class:`~sb3_polco.training.TrainSettings` arguments it sets.
+    """Check one entry and return the :class:`~sb3_polco.cli.training.TrainSettings` arguments it sets.
 
     The result has ``env``, ``algo``, ``algo_kwargs``, ``policy_kwargs`` and ``env_kwargs``, and those of
     ``policy``, ``n_envs``, ``timesteps``, ``interpreter`` (a path or a :class:`PretrainedInterpreter`),
@@ -556,7 +557,7 @@ def check_entry(
 def load_train_kwargs(
     path: str | Path, env_id: str, algo: str | None = None, overrides: dict[str, Any] | None = None
 ) -> dict[str, Any]:
-    """The :class:`~sb3_polco.training.TrainSettings` arguments of one entry of a config file.
+    """The :class:`~sb3_polco.cli.training.TrainSettings` arguments of one entry of a config file.
 
     A ``pretrained:<kind>[:<n>]`` interpreter becomes ``interpreter=None`` (``polco train`` pre-trains one in the
     run folder) and, with ``<n>``, ``pretrain_trajectories=n``.

@@ -19,7 +19,7 @@ import contextlib
 from typing import Any
 
 from sb3_polco.algos.common.callbacks import CostEvalCallback
-from sb3_polco.zoo_config import FILE_ALGOS
+from sb3_polco.zoo.config import FILE_ALGOS
 
 #: env steps per update the sampler chooses from (the defaults' 10,000 in the middle)
 BATCH_STEPS = (5_000, 10_000, 20_000)

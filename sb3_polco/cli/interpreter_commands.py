@@ -10,7 +10,7 @@ import functools
 import json
 import sys
 
-from sb3_polco.command_line import positive_int, seed_int
+from sb3_polco.cli.arguments import positive_int, seed_int
 from sb3_polco.utils import check_output_file
 
 KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
@@ -252,7 +252,7 @@ def register(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Standalone entry (``python -m sb3_polco.interpreter.commands``); ``polco`` registers the same commands."""
+    """Standalone entry (``python -m sb3_polco.cli.interpreter_commands``); ``polco`` registers the same commands."""
     parser = argparse.ArgumentParser(prog="polco")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

@@ -10,7 +10,7 @@ rl-zoo has no plugin hook for algorithms, so :func:`register_algos` adds sb3_pol
 dict that rl-zoo's ``train``, ``enjoy`` and ``ExperimentManager`` all read), and each subcommand then runs
 rl-zoo's own entry point with the remaining arguments unchanged (``train``: ``rl_zoo3.train.train``, ``enjoy``:
 ``rl_zoo3.enjoy.enjoy``, ``plot``: ``rl_zoo3.plots.plot_train``; ``all_plots`` and ``plot_from_file`` as
-well). The names registered (:data:`~sb3_polco.zoo_config.FILE_ALGOS`) are those of the config files:
+well). The names registered (:data:`~sb3_polco.zoo.config.FILE_ALGOS`) are those of the config files:
 
 ============  ======================  ================
 ``--algo``    class                   paper
@@ -30,7 +30,7 @@ also logs the cost metrics, takes ``"PolcoPolicy"`` and runs rl-zoo's own ``MlpP
 Before ``train`` hands over to rl-zoo, the launcher
 
 - takes the package's ``zoo_configs/<algo>.yml`` (:data:`CONFIG_DIR`) when no ``-conf`` is given;
-- checks the entry of ``--env`` (:func:`sb3_polco.zoo_config.check_entry`; errors name file, key and value);
+- checks the entry of ``--env`` (:func:`sb3_polco.zoo.config.check_entry`; errors name file, key and value);
 - resolves the interpreter placeholder ``policy_kwargs.interpreter: pretrained:<kind>[:<trajectories>]`` to a
   pre-trained file (:func:`pretrained_interpreter`: Stage 1 once per kind, budget and training texts, kept in
   :func:`cache_dir`) and gives rl-zoo a copy of the config file with the path filled in (written next to the
@@ -43,7 +43,7 @@ columns ``episode_cost`` and ``episode_cost_limit`` (:class:`~sb3_polco.CostMoni
 ``DummyVecEnv`` of Hazard World: PolcoPolicy's ``predict`` carries the
 interpreter's state itself there, while a ``ground_truth: true`` policy cannot (it reads M_C from the info), so
 train those with ``--eval-freq -1``. ``-optimize`` samples δ, the update size, GAE λ and the critic and CG iterations
-and scores a trial by Δ_RC (:mod:`sb3_polco.zoo_tuning`).
+and scores a trial by Δ_RC (:mod:`sb3_polco.zoo.tuning`).
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_polco.algos.common.costs import EpisodeCostTracker, read_cost_limits, read_costs
 from sb3_polco.interpreter.cache import DEFAULT_TRAJECTORIES, cache_dir, pretrained_interpreter
-from sb3_polco.zoo_config import (
+from sb3_polco.zoo.config import (
     FILE_ALGOS,
     PretrainedInterpreter,
     ZooConfigError,
@@ -98,7 +98,7 @@ def register_algos() -> dict[str, type]:
     names that rl-zoo passes to the algorithms.
     """
     rl_zoo3 = _rl_zoo()
-    from sb3_polco.training import algorithm_class
+    from sb3_polco.algos.defaults import algorithm_class
 
     added = {name: algorithm_class(algo) for name, algo in FILE_ALGOS.items()}
     # rl_zoo3.ALGOS is rl_zoo3.utils.ALGOS, the one dict train.py, enjoy.py and exp_manager.py import.
@@ -118,7 +118,7 @@ def cost_aware(argv: list[str]):
 
     from sb3_polco.algos import CostMonitor
     from sb3_polco.envs.registration import ENV_IDS
-    from sb3_polco.zoo_tuning import SampledCostEvalCallback
+    from sb3_polco.zoo.tuning import SampledCostEvalCallback
 
     if _pre_parse(argv).env not in ENV_IDS:
         yield False
@@ -255,7 +255,7 @@ def prepare_train_args(argv: list[str], log: Callable[[str], None] = print) -> l
 def _resolved_config(data: dict[str, Any], name: str, interpreter: str) -> Path:
     """A copy of a config file (all entries) with ``name``'s interpreter set to a file; named by its content."""
     from sb3_polco.utils import atomic_write_bytes
-    from sb3_polco.zoo_config import parse_dict_string
+    from sb3_polco.zoo.config import parse_dict_string
 
     entry = dict(data[name])
     policy_kwargs = entry.get("policy_kwargs")
@@ -319,12 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         if command == "enjoy":
             stack.enter_context(enjoy_with_costs(rest))
         if command == "train" and stack.enter_context(cost_aware(rest)) and optimize:
-            from sb3_polco.zoo_tuning import register_tuning
+            from sb3_polco.zoo.tuning import register_tuning
 
-            stack.enter_context(register_tuning())  # samplers and the Δ_RC objective (sb3_polco/zoo_tuning.py)
+            stack.enter_context(register_tuning())  # samplers and the Δ_RC objective (sb3_polco/zoo/tuning.py)
         _run_rl_zoo(f"sb3_polco.zoo {command}", entry_point, rest)
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -11,10 +11,10 @@ import functools
 import json
 import sys
 
-from sb3_polco.command_line import int_at_least, positive_int, run, seed_int
+from sb3_polco.cli.arguments import int_at_least, positive_int, run, seed_int
+from sb3_polco.cli.interpreter_commands import register as register_interpreter_commands
 from sb3_polco.constraints import KINDS
 from sb3_polco.envs.registration import ENV_IDS
-from sb3_polco.interpreter.commands import register as register_interpreter_commands
 from sb3_polco.plots.commands import register as register_plot_commands
 from sb3_polco.reproduce.commands import register as register_reproduce_commands
 from sb3_polco.utils import check_output_file
@@ -70,7 +70,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     import sb3_polco  # noqa: F401
-    from sb3_polco.bench import bench_env, format_table
+    from sb3_polco.cli.bench import bench_env, format_table
 
     if args.target != "env":
         raise SystemExit(f"polco bench: unknown target {args.target!r}; expected 'env'")
@@ -91,8 +91,8 @@ _TRAIN_OPTIONS = ("env", "algo", "policy", "timesteps", "n_envs", "seed", "data_
 
 def _train_settings(args: argparse.Namespace):
     """TrainSettings from the defaults, then ``--config FILE`` (and ``--hyperparams``), then the options given."""
-    from sb3_polco import zoo_config
-    from sb3_polco.training import TrainSettings
+    from sb3_polco.cli.training import TrainSettings
+    from sb3_polco.zoo import config as zoo_config
 
     given = {name: getattr(args, name) for name in _TRAIN_OPTIONS if getattr(args, name) is not None}
     overrides = zoo_config.parse_hyperparams(args.hyperparams or [])
@@ -117,11 +117,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from sb3_polco.runtime import configure_torch
 
     configure_torch(threads=args.threads)
-    from sb3_polco.training import train
+    from sb3_polco.cli.training import train
 
     log = (lambda message: None) if args.quiet else functools.partial(print, file=sys.stderr)
     if args.resume is not None:
-        from sb3_polco.training import resume
+        from sb3_polco.cli.training import resume
 
         others = [name for name in _TRAIN_OPTIONS if getattr(args, name) is not None]
         if others or args.config or args.hyperparams or args.overwrite:
@@ -141,8 +141,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _print_train_summary(args: argparse.Namespace, summary: dict) -> int:
+    from sb3_polco.cli.training import TrainSettings
     from sb3_polco.evaluation import format_summary
-    from sb3_polco.training import TrainSettings
 
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
@@ -158,9 +158,9 @@ def _print_train_summary(args: argparse.Namespace, summary: dict) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from sb3_polco.cli.training import load_model
     from sb3_polco.envs.registration import kind_of
     from sb3_polco.evaluation import evaluate_vec, format_summary, results_to_dicts, summarize
-    from sb3_polco.training import load_model
 
     kind = kind_of(args.env)
     if (args.model is None) == (args.agent is None):

@@ -1,0 +1,57 @@
+"""The hyperparameters PCPO, TRPO and FPO get on Hazard World: ``polco train``'s, the zoo configs', and the SB3 API's
+through :func:`default_hyperparameters`. The figures behind each choice are in docs/RESULTS.md and docs/BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: the algorithms by their command-line names
+ALGOS = ("pcpo", "trpo", "fpo")
+
+#: Defaults from the paper's Table 4 where they fit a short budget: γ 0.99, γ_C 1.0, GAE λ 0.95, λ_C 0.9,
+#: 10,000-step batches. δ is 0.02 rather than the paper's 1e-3, which needs 25M steps (at 1M steps, POLCO on
+#: Budgetary, 3 seeds: J_R 4.72 with δ = 0.01, 5.23 with 0.02, Δ_C −1.29 and −1.42; docs/RESULTS.md). The policy
+#: gradients use the whole batch; the Fisher-vector products every 20th state, 10 conjugate-gradient iterations
+#: (Schulman et al.'s TRPO) and 5 critic epochs: the products and the critic fit were most of the update time, and
+#: these learnt as well per env step as 10 / 15 / 10 (docs/BENCHMARKS.md, "Training throughput").
+DEFAULT_ALGO_KWARGS = {"gamma": 0.99, "gae_lambda": 0.95, "target_kl": 0.02, "batch_size": 1000,
+                       "sub_sampling_factor": 1, "fisher_sub_sampling_factor": 20, "n_critic_updates": 5,
+                       "cg_max_steps": 10}
+COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
+
+
+#: PCPO on Budgetary keeps the mean of (C − h_C) / (h_C + 1) at or below −0.6 (``constraint="relative"``,
+#: ``cost_limit_margin=0.6``; not in the paper, whose constraint is the mean of C − h_C <= 0). In the paper's mean a
+#: large budget's slack pays for a small budget's overspending; measured in units of each episode's budget + 1 it
+#: pays far less, and the margin keeps the noisy, linearised constraint value below its target rather than around
+#: it. At 1M steps over 3 seeds, against the mean with margin 2: Δ_C at h_C = 0 +1.03 -> +0.29, violating episodes
+#: 17% -> 8%, Δ_C −1.17 -> −1.62, J_R 5.20 -> 4.95; the same on train-split texts (docs/RESULTS.md). Budgetary
+#: only: where every h_C is 0 (relational, sequential) the two constraints are one, and a margin leaves no policy
+#: feasible.
+PCPO_CONSTRAINT_KWARGS = {"budgetary": {"constraint": "relative", "cost_limit_margin": 0.6}}
+
+
+def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: str = "budgetary") -> dict[str, Any]:
+    """The hyperparameters ``polco train`` (and the rl-zoo configs) give ``algo`` ("pcpo", "trpo" or "fpo") on a
+    Hazard World VecEnv of ``n_envs`` envs of constraint ``kind``: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but
+    for TRPO, PCPO's constraint on Budgetary (:data:`PCPO_CONSTRAINT_KWARGS`), and 10,000-step batches
+    (``n_steps = 10000 // n_envs``). For the SB3 API::
+
+        PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs, env.kind))
+    """
+    if algo not in ALGOS:
+        raise ValueError(f"algo={algo!r}; expected one of {', '.join(ALGOS)}")
+    kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // n_envs)}
+    if algo != "trpo":
+        kwargs.update(COST_ALGO_KWARGS)
+    if algo == "pcpo":
+        kwargs.update(PCPO_CONSTRAINT_KWARGS.get(kind, {}))
+    return kwargs
+
+
+def algorithm_class(name: str):
+    """The algorithm class of a name: "pcpo", "trpo" or "fpo"."""
+    from sb3_polco import FPO, PCPO, TRPO
+
+    return {"pcpo": PCPO, "trpo": TRPO, "fpo": FPO}[name]
