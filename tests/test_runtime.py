@@ -73,7 +73,7 @@ def test_training_on_cuda_runs_end_to_end(tmp_path):
 
 def test_the_command_line_starts_without_torch():
     """`polco --help` must not load torch (seconds): the packages import their heavy names on first use."""
-    code = "import sys, sb3_polco, sb3_polco.cli.main; sb3_polco.cli.build_parser(); assert 'torch' not in sys.modules"
+    code = "import sys, sb3_polco, sb3_polco.cli.main; sb3_polco.cli.main.build_parser(); assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
 
 

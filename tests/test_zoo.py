@@ -59,7 +59,7 @@ def test_every_method_has_a_file_with_every_env():
     assert {p.stem for p in CONFIGS.glob("*.yml")} == set(SHIPPED) == set(FILE_ALGOS)
     for stem in SHIPPED:
         text = (CONFIGS / f"{stem}.yml").read_text()
-        assert text.startswith("#") and "training.py" in text.split("\n\n")[0]  # says where the values come from
+        assert text.startswith("#") and "algos/defaults.py" in text.split("\n\n")[0]  # says where the values come from
         assert set(yaml.safe_load(text)) == set(ENV_IDS)
 
 
