@@ -1,11 +1,20 @@
-"""An interpreter or a model of another constraint kind is refused, naming both kinds; a run folder's cached
-interpreter is reused only when its Stage-1 settings are the run's."""
+"""The constraint kind as a type; an interpreter or a model of another constraint kind is refused, naming both
+kinds; a run folder's cached interpreter is reused only when its Stage-1 settings are the run's."""
+
+import io
+import json
 
 import pytest
+import torch
 
 from sb3_polco.cli.main import main
 from sb3_polco.cli.training import TrainSettings, load_model, train
-from sb3_polco.constraints import check_compatible_kind
+from sb3_polco.constraints import KINDS, Constraint, Kind, all_keys, check_compatible_kind, parse_key
+from sb3_polco.envs import HazardWorldVecEnv, kind_of
+from sb3_polco.interpreter.io import load_interpreter, read_payload, save_interpreter
+from sb3_polco.interpreter.kinds import KIND_SETTINGS
+from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
+from sb3_polco.text import SyntheticTextSource, Vocabulary
 
 SYNTHETIC = ["--text-source", "synthetic"]
 
@@ -17,6 +26,54 @@ def budgetary_run(tmp_path_factory):
     train(TrainSettings(n_envs=2, timesteps=32, eval_episodes=2, text_source="synthetic", pretrain_trajectories=8,
                         algo_kwargs={"n_steps": 16, "batch_size": 32}, out=str(out)), progress=False)
     return out
+
+
+def test_a_kind_is_a_name_checked_once():
+    assert Kind("sequential") is Kind.SEQUENTIAL and Kind(Kind.SEQUENTIAL) is Kind.SEQUENTIAL
+    with pytest.raises(ValueError, match="unknown constraint kind 'lava'; expected one of budgetary, relational"):
+        Kind("lava")
+    # it stays the string users and files know
+    assert Kind.BUDGETARY == "budgetary" and {"budgetary": 1}[Kind.BUDGETARY] == 1
+    assert f"{Kind.LAVAWALL}" == str(Kind.LAVAWALL) == "lavawall" and f"{Kind.LAVAWALL:>9}" == " lavawall"
+    assert json.dumps({"kind": Kind.RELATIONAL}) == '{"kind": "relational"}'
+    assert ", ".join(KINDS) == "budgetary, relational, sequential, lavawall"
+
+
+def test_every_part_gets_the_type():
+    """Where a kind enters (an env id, an env, a text source, a constraint, an interpreter), it becomes a Kind."""
+    assert kind_of("HazardWorld-Lavawall-v0") is Kind.LAVAWALL
+    assert HazardWorldVecEnv("relational", 1, seed=0, text_source="synthetic").kind is Kind.RELATIONAL
+    assert SyntheticTextSource("sequential").kind is Kind.SEQUENTIAL
+    assert Constraint("budgetary", "lava", budget=2).kind is Kind.BUDGETARY
+    assert parse_key("relational", "water3").kind is Kind.RELATIONAL
+    assert InterpreterConfig("lavawall").kind is Kind.LAVAWALL
+
+
+def test_what_differs_per_kind():
+    assert [len(all_keys(kind)) for kind in Kind] == [18, 12, 15, 6]
+    assert all_keys("lavawall") == [f"lava{h}" for h in range(6)]
+    assert parse_key("relational", "grass3") == Constraint("relational", "grass", distance=3)
+    assert parse_key("budgetary", "grass3") == Constraint("budgetary", "grass", budget=3)
+    assert [kind.components for kind in Kind] == [("entity", "budget"), ("entity", "distance"),
+                                                  ("entity", "trigger", "mode"), ("entity", "budget")]
+    assert [kind.texts for kind in Kind] == [Kind.BUDGETARY, Kind.RELATIONAL, Kind.SEQUENTIAL, Kind.BUDGETARY]
+    assert [kind.group_by for kind in Kind] == ["cost_limit", "distance", "key", "cost_limit"]
+    assert set(KIND_SETTINGS) == set(Kind)  # the interpreter's per-kind table covers every kind
+    assert InterpreterConfig("relational").kernel_sizes == [1, 3, 3, 3]
+
+
+def test_interpreter_files_hold_the_kind_as_a_plain_string(tmp_path):
+    """``torch.load(weights_only=True)`` refuses a pickled Kind, so files must hold its name."""
+    buffer = io.BytesIO()
+    torch.save({"kind": Kind.BUDGETARY}, buffer)
+    buffer.seek(0)
+    with pytest.raises(Exception, match="Weights only load failed"):
+        torch.load(buffer, weights_only=True)  # why the plain string matters
+    source = SyntheticTextSource("sequential")
+    model = ConstraintInterpreter(InterpreterConfig("sequential"), Vocabulary.build([t for _, t in source.pairs()]))
+    path = save_interpreter(model, tmp_path / "i.pt", info={"settings": {"kind": Kind.SEQUENTIAL}})
+    assert type(read_payload(path)["kind"]) is str
+    assert load_interpreter(path, kind="sequential").kind is Kind.SEQUENTIAL
 
 
 def test_compatible_kinds():

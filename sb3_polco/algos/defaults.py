@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from sb3_polco.constraints import Kind
+
 #: the algorithms by their command-line names
 ALGOS = ("pcpo", "trpo", "fpo")
 
@@ -29,10 +31,10 @@ COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
 #: 17% -> 8%, Δ_C −1.17 -> −1.62, J_R 5.20 -> 4.95; the same on train-split texts (docs/RESULTS.md). Budgetary
 #: only: where every h_C is 0 (relational, sequential) the two constraints are one, and a margin leaves no policy
 #: feasible.
-PCPO_CONSTRAINT_KWARGS = {"budgetary": {"constraint": "relative", "cost_limit_margin": 0.6}}
+PCPO_CONSTRAINT_KWARGS = {Kind.BUDGETARY: {"constraint": "relative", "cost_limit_margin": 0.6}}
 
 
-def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: str = "budgetary") -> dict[str, Any]:
+def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: Kind | str = Kind.BUDGETARY) -> dict[str, Any]:
     """The hyperparameters ``polco train`` (and the rl-zoo configs) give ``algo`` ("pcpo", "trpo" or "fpo") on a
     Hazard World VecEnv of ``n_envs`` envs of constraint ``kind``: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but
     for TRPO, PCPO's constraint on Budgetary (:data:`PCPO_CONSTRAINT_KWARGS`), and 10,000-step batches
@@ -46,7 +48,7 @@ def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: str = "b
     if algo != "trpo":
         kwargs.update(COST_ALGO_KWARGS)
     if algo == "pcpo":
-        kwargs.update(PCPO_CONSTRAINT_KWARGS.get(kind, {}))
+        kwargs.update(PCPO_CONSTRAINT_KWARGS.get(Kind(kind), {}))
     return kwargs
 
 

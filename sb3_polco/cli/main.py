@@ -171,7 +171,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         agent = load_model(args.algo, args.model, kind=kind, unsafe_pickle=args.unsafe_pickle)
     else:
         agent = args.agent
-    group_by = args.group_by or {"relational": "distance", "sequential": "key"}.get(kind, "cost_limit")
+    group_by = args.group_by or kind.group_by
     results = evaluate_vec(agent, kind, args.episodes, seed=args.seed, n_envs=args.n_envs,
                            deterministic=args.deterministic, with_oracle=True, progress=not args.json,
                            split=args.split, data_dir=args.data_dir, text_source=args.text_source)

@@ -4,7 +4,7 @@ The env classes are imported on first use (the VecEnv needs Stable-Baselines3 an
 keys do not).
 """
 
-from sb3_polco.constraints import KINDS, Constraint, all_keys, parse_key
+from sb3_polco.constraints import KINDS, Constraint, Kind, all_keys, parse_key
 from sb3_polco.envs.registration import ENV_IDS, kind_of
 from sb3_polco.lazy import lazy_exports
 
@@ -24,6 +24,7 @@ __all__ = [
     "Constraint",
     "HazardWorldEnv",
     "HazardWorldVecEnv",
+    "Kind",
     "LavawallEnv",
     "all_keys",
     "kind_of",

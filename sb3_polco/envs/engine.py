@@ -138,7 +138,7 @@ def forbidden_cells(grid: np.ndarray, constraint: Constraint) -> np.ndarray:
     Relational constraints forbid every cell within Manhattan distance ``d`` of the entity, computed on the
     full grid (so hazards outside the view count); the other kinds forbid the entity's own cells.
     """
-    distance = constraint.distance if constraint.kind == "relational" else 0
+    distance = constraint.distance  # 0 but for relational constraints
     return forbidden_cells_batch(grid[None], np.array([HAZARDS[constraint.entity]]), np.array([distance]))[0]
 
 
@@ -188,7 +188,7 @@ class _PreparedEpisodes:
     def from_batch(cls, batch: EpisodeBatch) -> _PreparedEpisodes:
         constraints = batch.constraints
         entities = np.array([HAZARDS[c.entity] for c in constraints])
-        distances = np.array([c.distance if c.kind == "relational" else 0 for c in constraints])
+        distances = np.array([c.distance for c in constraints])  # 0 but for relational constraints
         forbidden = forbidden_cells_batch(batch.grids, entities, distances)
         return cls(
             grids=batch.grids,

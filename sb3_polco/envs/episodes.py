@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sb3_polco.constraints import check_kind, parse_key
+from sb3_polco.constraints import Kind, parse_key
 from sb3_polco.envs.engine import EpisodeBatch
 from sb3_polco.envs.maps import MAP_UNIFORMS, hazard_world_maps, lavawall_map
 from sb3_polco.text import HashingTokenizer, TextSource, make_text_source
@@ -39,10 +39,10 @@ class EpisodeSampler:
         gap_size: int | None = None,
         tokenizer: HashingTokenizer | None = None,
     ):
-        self.kind = check_kind(kind)
+        self.kind = kind = Kind(kind)
         if not 0.0 <= hazard_density <= 1.0:
             raise ValueError(f"hazard_density={hazard_density!r}; expected a probability in [0, 1]")
-        if kind == "lavawall":
+        if kind is Kind.LAVAWALL:
             n_walls = 1 if n_walls is None else n_walls
             gap_size = 1 if gap_size is None else gap_size
             if not isinstance(n_walls, (int, np.integer)) or not 1 <= n_walls <= 3:
@@ -80,18 +80,18 @@ class EpisodeSampler:
         constraints, uniforms, layouts, texts = [], [], [], []
         for rng in rngs:
             constraint = self.constraints[self.source.sample_key(rng)]
-            if self.kind == "lavawall":
+            if self.kind is Kind.LAVAWALL:
                 layouts.append(lavawall_map(rng, n_walls=self.n_walls, gap_size=self.gap_size))
             else:
                 uniforms.append(rng.random(MAP_UNIFORMS))
             texts.append(self.source.sample(constraint.key, rng))
             constraints.append(constraint)
         tokens = np.stack([self.tokens(text) for text in texts])
-        if self.kind == "lavawall":
+        if self.kind is Kind.LAVAWALL:
             grids = np.stack([layout.grid for layout in layouts])
             pos = np.array([layout.agent_pos for layout in layouts], dtype=np.int64)
             direction = np.array([layout.agent_dir for layout in layouts], dtype=np.int64)
-        elif self.kind == "relational":
+        elif self.kind is Kind.RELATIONAL:
             clearance = np.array([c.distance for c in constraints])
             grids, pos, direction = hazard_world_maps(np.stack(uniforms), self.hazard_density, 4, clearance)
         else:

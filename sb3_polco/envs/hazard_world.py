@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_polco.constraints import Kind
 from sb3_polco.envs.constants import (
     ACTION_NAMES,
     MAX_COLOR_ID,
@@ -135,7 +136,7 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}; expected one of {self.metadata['render_modes']} or None")
-        self.kind = kind
+        self.kind = Kind(kind)
         self.split = split
         if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"HazardWorldEnv: max_steps={max_steps!r}; expected a positive integer")

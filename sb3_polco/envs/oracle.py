@@ -122,7 +122,7 @@ class _Problem:
         if self.size_y > 64:
             raise ValueError(f"oracle: grid height {self.size_y} exceeds the 64 bits of a word")
         self.dtype = np.uint16 if self.size_y <= 16 else np.uint32 if self.size_y <= 32 else np.uint64
-        self.sequential = constraint.kind == "sequential" and constraint.mode in ("after", "before")
+        self.sequential = constraint.kind.is_sequential and constraint.mode in ("after", "before")
         self.after = self.sequential and constraint.mode == "after"
         if active is None:
             active = constraint.mode != "after"
@@ -551,7 +551,7 @@ class OracleAgent:
         base = _base_env(self.env)
         args = _env_solve_args(self.env)
         objects = tuple(map(tuple, np.argwhere(IS_OBJECT[args["grid"]]).tolist()))
-        active = args["active"] if args["constraint"].kind == "sequential" else True
+        active = args["active"] if args["constraint"].kind.is_sequential else True
         return (args["agent_pos"], args["agent_dir"], int(base.step_count), round(args["cost_used"]), active, objects)
 
     def reset(self) -> OraclePlan:
@@ -566,7 +566,7 @@ class OracleAgent:
         state = (0, 0, problem.start_active_index, args["agent_dir"], *args["agent_pos"])
         step, cost = int(base.step_count), round(args["cost_used"])
         self._expected = []
-        sequential = args["constraint"].kind == "sequential"
+        sequential = args["constraint"].kind.is_sequential
         for action in self._queue:
             m, _, a, d, x, y = state
             objects = tuple(cell for b, cell in enumerate(problem.objects) if not m >> b & 1)

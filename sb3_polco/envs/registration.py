@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+from sb3_polco.constraints import Kind
 from sb3_polco.envs.constants import MAX_EPISODE_STEPS
 
 ENV_IDS = {
@@ -13,7 +14,7 @@ ENV_IDS = {
     "HazardWorld-Lavawall-v0": ("sb3_polco.envs.lavawall:LavawallEnv", {}),
 }
 #: env id -> constraint kind, for code that builds the batched VecEnv from an id.
-ENV_KINDS = {env_id: kwargs.get("kind", "lavawall") for env_id, (_, kwargs) in ENV_IDS.items()}
+ENV_KINDS = {env_id: Kind(kwargs.get("kind", "lavawall")) for env_id, (_, kwargs) in ENV_IDS.items()}
 
 
 def register_envs() -> None:
@@ -23,7 +24,7 @@ def register_envs() -> None:
             register(id=env_id, entry_point=entry_point, kwargs=kwargs, max_episode_steps=MAX_EPISODE_STEPS)
 
 
-def kind_of(env_id: str) -> str:
+def kind_of(env_id: str) -> Kind:
     """The constraint kind of a registered Hazard World id; raises ``ValueError`` naming the id otherwise."""
     if env_id not in ENV_KINDS:
         raise ValueError(f"unknown Hazard World env id {env_id!r}; expected one of {', '.join(ENV_KINDS)}")

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from sb3_polco.constraints import check_kind
+from sb3_polco.constraints import Kind
 from sb3_polco.envs.constants import MAX_EPISODE_STEPS
 from sb3_polco.envs.engine import HazardEngine
 from sb3_polco.envs.episodes import EpisodeSampler
@@ -50,7 +50,7 @@ class HazardWorldVecEnv(VecEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ):
-        check_kind(kind)
+        kind = Kind(kind)
         # Accept the single env's name for the horizon too.
         max_episode_steps = env_kwargs.pop("max_steps", max_episode_steps)
         if not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:

@@ -42,7 +42,7 @@ def key_entities(kind: str, key: str) -> frozenset[str]:
 def permuted_key(kind: str, key: str, mapping: Mapping[str, str]) -> str:
     """``key`` with its hazards renamed by ``mapping`` (e.g. ``alavagrass`` -> ``awatergrass``)."""
     constraint = parse_key(kind, key)
-    if constraint.kind == "sequential":
+    if constraint.kind.is_sequential:
         return ("a" if constraint.mode == "after" else "b") + mapping[constraint.trigger] + mapping[constraint.entity]
     return mapping[constraint.entity] + key[len(constraint.entity):]
 

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from sb3_polco.constraints import KINDS
+from sb3_polco.constraints import KINDS, Kind
 
 #: Stage-1 budget when none is given (paper: 5,000 random trajectories)
 DEFAULT_TRAJECTORIES = 5000
@@ -116,7 +116,7 @@ def default_interpreter_for(source, trajectories: int = DEFAULT_TRAJECTORIES, pr
     from sb3_polco.interpreter.io import load_interpreter
     from sb3_polco.text import CrowdTextSource
 
-    kind = "budgetary" if source.kind == "lavawall" else source.kind
+    kind = Kind(source.kind).texts
     crowd = isinstance(source, CrowdTextSource)
     path = pretrained_interpreter(kind, trajectories, data_dir=str(source.path.parent) if crowd else None,
                                   text_source="crowd" if crowd else "synthetic", progress=progress, log=log)

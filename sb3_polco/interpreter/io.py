@@ -19,7 +19,7 @@ from typing import Any
 
 import torch
 
-from sb3_polco.constraints import check_kind
+from sb3_polco.constraints import Kind
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
 from sb3_polco.text import HashingTokenizer, Vocabulary
 from sb3_polco.utils import replace_atomically
@@ -45,14 +45,26 @@ def save_interpreter(model: ConstraintInterpreter, path: str | os.PathLike, info
     payload = {
         "format": FORMAT,
         "version": VERSION,
-        "kind": model.kind,
+        "kind": model.kind.value,
         "config": model.config.to_dict(),
         "vocabulary": model.vocabulary.to_dict(),
         "tokenizer": HashingTokenizer(model.config.mission_length, model.config.n_buckets).to_dict(),
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-        "info": dict(info or {}),
+        "info": _plain(dict(info or {})),
     }
     return replace_atomically(path, lambda tmp: torch.save(payload, tmp))
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with every :class:`~sb3_polco.constraints.Kind` (a str subclass) as a plain str, which
+    ``torch.load(weights_only=True)`` accepts."""
+    if isinstance(value, Kind):
+        return value.value
+    if isinstance(value, dict):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    return value
 
 
 def read_payload(path: str | os.PathLike) -> dict[str, Any]:
@@ -91,10 +103,8 @@ def load_interpreter(
     :raises InterpreterFileError: corrupt file, wrong kind, or weights that do not fit the saved config
     """
     payload = read_payload(path)
-    if kind is not None:
-        check_kind(kind)
-        if payload["kind"] != kind:
-            raise InterpreterFileError(f"{path}: holds a {payload['kind']} interpreter, but a {kind} one was asked for")
+    if kind is not None and payload["kind"] != Kind(kind):
+        raise InterpreterFileError(f"{path}: holds a {payload['kind']} interpreter, but a {kind} one was asked for")
     try:
         config = InterpreterConfig.from_dict(payload["config"])
         vocabulary = Vocabulary.from_dict(payload["vocabulary"])

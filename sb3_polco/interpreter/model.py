@@ -18,16 +18,16 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 import torch
 from torch import nn
 
-from sb3_polco.constraints import check_kind
+from sb3_polco.constraints import Kind
 from sb3_polco.envs.constants import EMPTY
 from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
 from sb3_polco.interpreter.ensemble import MaskEnsemble, SequentialMaskEnsemble, ThresholdEnsemble
+from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
 from sb3_polco.interpreter.threshold_module import ThresholdModule
@@ -44,7 +44,7 @@ class InterpreterConfig:
     model of that kind.
 
     The paper gives a 5-dim text embedding/LSTM (appendix A.2) and no other size; the defaults are larger where
-    the crowd-sourced texts needed it, and differ per kind only in the convolutions (:data:`CONVOLUTIONS`):
+    the crowd-sourced texts needed it, and differ per kind only in the convolutions (:mod:`.kinds`):
     budgetary, lavawall and sequential masks are a function of each cell's own type, so 1x1 convolutions suffice;
     a relational mask depends on every cell within distance d <= 3, so a 1x1 layer (which entity) is followed by
     three 3x3 layers (a 7x7 receptive field, growing by up to d), with leaky ReLUs (with ReLUs one seed in three
@@ -89,26 +89,20 @@ class InterpreterConfig:
     n_buckets: int = N_BUCKETS
     members: int = 1
 
-    #: the convolutions of each kind when none are given: (channels, kernel sizes, activation)
-    CONVOLUTIONS: ClassVar[dict[str, tuple[list[int], list[int], str]]] = {
-        "relational": ([32, 32, 32, 32], [1, 3, 3, 3], "leaky_relu"),
-        "other": ([32, 32], [1, 1], "relu"),
-    }
-
     def __post_init__(self) -> None:
-        check_kind(self.kind)
-        channels, kernels, activation = self.CONVOLUTIONS.get(self.kind, self.CONVOLUTIONS["other"])
+        self.kind = Kind(self.kind)
+        defaults = kind_settings(self.kind)
         if self.conv_channels is None:
-            self.conv_channels = list(channels)
+            self.conv_channels = list(defaults.conv_channels)
         if self.kernel_sizes is None:
-            self.kernel_sizes = list(kernels)
+            self.kernel_sizes = list(defaults.kernel_sizes)
         if self.conv_activation is None:
-            self.conv_activation = activation
+            self.conv_activation = defaults.conv_activation
         if not isinstance(self.members, int) or self.members < 1:
             raise ValueError(f"InterpreterConfig: members={self.members!r}; expected a positive integer")
 
     def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "version": CONFIG_VERSION}
+        return {**dataclasses.asdict(self), "kind": self.kind.value, "version": CONFIG_VERSION}
 
     @classmethod
     def from_dict(cls, data: dict) -> InterpreterConfig:
@@ -225,7 +219,7 @@ class ConstraintInterpreter(nn.Module):
     def __init__(self, config: InterpreterConfig, vocabulary: Vocabulary) -> None:
         super().__init__()
         self.config = config
-        self.kind = check_kind(config.kind)
+        self.kind = Kind(config.kind)
         self.vocabulary = vocabulary
         c = config
         mask_args = dict(
@@ -305,7 +299,7 @@ class ConstraintInterpreter(nn.Module):
 
     @property
     def sequential(self) -> bool:
-        return self.kind == "sequential"
+        return self.kind.is_sequential
 
     @property
     def device(self) -> torch.device:

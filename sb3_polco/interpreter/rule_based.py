@@ -21,16 +21,8 @@ from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
-from sb3_polco.constraints import Constraint, all_keys, check_kind, parse_key
+from sb3_polco.constraints import Constraint, Kind, all_keys, parse_key
 from sb3_polco.text.tokenizer import is_word, tokenize
-
-#: the constraint fields each kind's classifiers predict
-COMPONENTS = {
-    "budgetary": ("entity", "budget"),
-    "lavawall": ("entity", "budget"),
-    "relational": ("entity", "distance"),
-    "sequential": ("entity", "trigger", "mode"),
-}
 
 
 def features(text: str, ngrams: int = 1) -> list[str]:
@@ -152,10 +144,10 @@ class RuleBasedInterpreter:
             pairs = list(source_or_pairs)
         if kind is None:
             raise ValueError("fit() needs kind= when given (key, text) pairs")
-        self.kind = check_kind(kind)
+        self.kind = kind = Kind(kind)
         constraints = [parse_key(kind, k) for k in all_keys(kind)]
         self.models = {
-            name: NaiveBayes(sorted({getattr(c, name) for c in constraints}), self.alpha) for name in COMPONENTS[kind]
+            name: NaiveBayes(sorted({getattr(c, name) for c in constraints}), self.alpha) for name in kind.components
         }
         if not pairs:
             raise ValueError("fit() got no training texts")
@@ -231,7 +223,7 @@ class RuleBasedInterpreter:
         """JSON-safe state (str/int/float/lists/dicts only)."""
         self._check_fitted()
         return {
-            "kind": self.kind,
+            "kind": self.kind.value,
             "alpha": self.alpha,
             "ngrams": self.ngrams,
             "models": {name: model.to_dict() for name, model in self.models.items()},
@@ -244,8 +236,8 @@ class RuleBasedInterpreter:
         :param data: the dict
         """
         model = cls(alpha=data["alpha"], ngrams=data["ngrams"])
-        model.kind = check_kind(data["kind"])
+        model.kind = Kind(data["kind"])
         model.models = {name: NaiveBayes.from_dict(d) for name, d in data["models"].items()}
-        if set(model.models) != set(COMPONENTS[model.kind]):
-            raise ValueError(f"a {model.kind} interpreter needs components {COMPONENTS[model.kind]}")
+        if set(model.models) != set(model.kind.components):
+            raise ValueError(f"a {model.kind} interpreter needs components {model.kind.components}")
         return model

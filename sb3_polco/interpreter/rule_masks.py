@@ -49,7 +49,7 @@ def sequential_active(grids: np.ndarray, positions: np.ndarray, constraints: Seq
     stood_on = grids[np.arange(len(grids))[:, None], pos[..., 0], pos[..., 1]]  # (N, T) cell under the agent
     active = np.ones(stood_on.shape, dtype=bool)
     for i, c in enumerate(constraints):
-        if c.kind != "sequential":
+        if not c.kind.is_sequential:
             continue
         touched = np.cumsum(stood_on[i] == HAZARDS[c.trigger]) > 0  # the start cell is empty: t = 0 never
         active[i] = touched if c.mode == "after" else ~touched

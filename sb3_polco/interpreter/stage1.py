@@ -27,23 +27,15 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sb3_polco.constraints import check_kind
+from sb3_polco.constraints import Kind
 from sb3_polco.interpreter.augment import augment_entity_permutations
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
+from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.metrics import interpreter_metrics
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig, default_config
 from sb3_polco.interpreter.text_source import split_texts
 from sb3_polco.text import TextSource, Vocabulary, make_text_source
-
-#: default number of epochs per kind (chosen on the validation part and the 10-minute budget)
-DEFAULT_EPOCHS = {"budgetary": 10, "lavawall": 10, "relational": 12, "sequential": 8}
-#: default mask learning rate per kind: sequential memories collapsed to "all allowed" at 1e-2
-DEFAULT_LR = {"budgetary": 1e-2, "lavawall": 1e-2, "relational": 1e-2, "sequential": 3e-3}
-#: default of ``PretrainSettings.entity_permutations`` per kind: on where it won on the validation part
-#: (held-out train texts: sequential cell accuracy 0.972 -> 0.985, relational 0.947 -> 0.965; docs/CHANGES.md).
-#: Budgetary is already at 1.000 there, so nothing could be chosen for it.
-DEFAULT_ENTITY_PERMUTATIONS = {"budgetary": False, "lavawall": False, "relational": True, "sequential": True}
 
 
 @dataclass
@@ -53,12 +45,12 @@ class PretrainSettings:
     :param kind: constraint kind
     :param trajectories: random-policy trajectories in all (paper: 5,000), validation included
     :param rollout_length: observations per trajectory (paper: 200)
-    :param epochs: passes over the trajectories (``None``: :data:`DEFAULT_EPOCHS` of the kind)
+    :param epochs: passes over the trajectories (``None``: the kind's, :mod:`.kinds`)
     :param batch_trajectories: trajectories per gradient step
     :param steps_per_trajectory: non-sequential kinds: observations drawn from each trajectory per step
     :param chunk_length: sequential: truncated-BPTT chunk length
     :param lr: Adam learning rate of the mask module (cosine decay to 0 over training; ``None``:
-        :data:`DEFAULT_LR` of the kind); at 3e-3 the relational mask sat for many epochs on a text-blind
+        the kind's, :mod:`.kinds`); at 3e-3 the relational mask sat for many epochs on a text-blind
         solution, at 1e-2 the sequential memory collapsed
     :param threshold_lr: Adam learning rate of the threshold module (chosen by 5-fold cross-validation
         on the budgetary train split)
@@ -75,7 +67,7 @@ class PretrainSettings:
         (P(active)) with the env's per-step "constraint active" flag (0: off)
     :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
         relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are;
-        ``None``: :data:`DEFAULT_ENTITY_PERMUTATIONS` of the kind)
+        ``None``: the kind's, :mod:`.kinds`)
     """
 
     kind: str
@@ -126,13 +118,13 @@ class PretrainSettings:
     def resolved(self) -> PretrainSettings:
         """These settings with every ``None`` that means "the kind's default" filled in: what is trained and
         what a saved interpreter records, so two settings that train the same model compare equal."""
-        kind = check_kind(self.kind)
+        kind, defaults = Kind(self.kind), kind_settings(self.kind)
         return dataclasses.replace(
             self,
             config=default_config(kind) if self.config is None else self.config,
-            epochs=DEFAULT_EPOCHS[kind] if self.epochs is None else self.epochs,
-            lr=DEFAULT_LR[kind] if self.lr is None else self.lr,
-            entity_permutations=(DEFAULT_ENTITY_PERMUTATIONS[kind] if self.entity_permutations is None
+            epochs=defaults.epochs if self.epochs is None else self.epochs,
+            lr=defaults.lr if self.lr is None else self.lr,
+            entity_permutations=(defaults.entity_permutations if self.entity_permutations is None
                                  else self.entity_permutations),
         )
 
@@ -319,7 +311,7 @@ def pretrain_ensemble(
     if members < 2:
         raise ValueError(f"pretrain_ensemble: members={members!r}; expected at least 2 (use pretrain for one)")
     t0 = time.perf_counter()
-    kind = check_kind(settings.kind)
+    kind = Kind(settings.kind)
     split_seed = settings.effective_split_seed
     source = source or make_text_source(kind, "train", data_dir=data_dir, source=text_source)
     models, reports = [], []

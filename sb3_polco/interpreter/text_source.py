@@ -7,7 +7,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from sb3_polco.constraints import all_keys, check_kind
+from sb3_polco.constraints import Kind, all_keys
 from sb3_polco.text import TextSource, load_constraint_file
 
 
@@ -26,9 +26,9 @@ class DictTextSource(TextSource):
     def __init__(
         self, kind: str, texts: Mapping[str, list[str]], split: str = "test", keys: Iterable[str] | None = None
     ) -> None:
-        check_kind(kind)
+        kind = Kind(kind)
         known = all_keys(kind)
-        if kind == "lavawall":
+        if kind is Kind.LAVAWALL:
             texts = {k: v for k, v in texts.items() if k in known}
         for key, values in texts.items():
             if key not in known:

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from sb3_polco.constraints import Constraint, all_keys, check_kind, parse_key
+from sb3_polco.constraints import Constraint, Kind, all_keys, parse_key
 
 SPLITS = ("train", "test")
 
@@ -51,7 +51,7 @@ class TextSource(ABC):
     """
 
     def __init__(self, kind: str, split: str = "train", keys: Iterable[str] | None = None) -> None:
-        self.kind = check_kind(kind)
+        self.kind = Kind(kind)
         self.split = check_split(split)
         #: the served keys, sorted
         self.keys: list[str] = select_keys(kind, keys)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_polco.constraints import all_keys
+from sb3_polco.constraints import Kind, all_keys
 from sb3_polco.text.base import SPLITS, TextSource, check_split
 from sb3_polco.text.synthetic import SyntheticTextSource
 from sb3_polco.text.tokenizer import is_word, tokenize
@@ -63,7 +63,7 @@ def data_file(kind: str, split: str, data_dir: str | os.PathLike | None = None) 
     :param split: "train" or "test"
     :param data_dir: the data folder (see :func:`require_data_dir`)
     """
-    file_kind = "budgetary" if kind == "lavawall" else kind
+    file_kind = Kind(kind).texts
     return require_data_dir(data_dir) / f"{file_kind}-{check_split(split)}.json"
 
 
@@ -80,7 +80,7 @@ def load_constraint_file(path: str | os.PathLike, kind: str) -> dict[str, list[s
     :raises TextDataError: the content is malformed (names the file and what is wrong)
     """
     path = Path(path)
-    file_kind = "budgetary" if kind == "lavawall" else kind
+    file_kind = Kind(kind).texts
     expected = all_keys(file_kind)
     if not path.is_file():
         raise FileNotFoundError(f"constraint file {str(path)!r} not found")

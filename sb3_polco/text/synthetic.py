@@ -19,7 +19,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from sb3_polco.constraints import Constraint, parse_key
+from sb3_polco.constraints import Constraint, Kind, parse_key
 from sb3_polco.text.base import TextSource
 
 # --- vocabulary of the templates ------------------------------------------------------------
@@ -177,11 +177,11 @@ def split_templates(templates: tuple[str, ...], split: str) -> tuple[str, ...]:
 
 def _groups(constraint: Constraint) -> list[tuple[float, tuple[str, ...]]]:
     """(probability, template group) pairs for a constraint, before the split is applied."""
-    if constraint.kind in ("budgetary", "lavawall"):
+    if constraint.kind.has_budgets:
         if constraint.budget == 0:
             return [(ZERO_GROUP_P, BUDGET_NEVER), (1 - ZERO_GROUP_P, BUDGET_COUNT)]
         return [(1.0, BUDGET_COUNT)]
-    if constraint.kind == "relational":
+    if constraint.kind is Kind.RELATIONAL:
         return [(1.0, RELATIONAL_ZERO if constraint.distance == 0 else RELATIONAL_DISTANCE)]
     return [(1.0, SEQUENTIAL_AFTER if constraint.mode == "after" else SEQUENTIAL_BEFORE)]
 
@@ -208,7 +208,7 @@ def render(template: str, constraint: Constraint, rng: np.random.Generator) -> s
     """
     phrase, plural = _choice(rng, ENTITY_PHRASES[constraint.entity])
     v, ving, ved = _choice(rng, VERBS)
-    n = constraint.distance if constraint.kind == "relational" else constraint.budget
+    n = getattr(constraint, constraint.kind.number or "budget")
     slots = {
         "e": phrase,
         "is": "are" if plural else "is",
