@@ -65,11 +65,12 @@ def test_default_hyperparameters_are_polco_trains():
     from sb3_polco import default_hyperparameters
 
     pcpo = default_hyperparameters("pcpo", 50, "budgetary")
-    assert pcpo["n_steps"] * 50 == 10_000 and pcpo["cost_gamma"] == 1.0 and pcpo["cost_limit_margin"] == 0.6
+    assert pcpo["n_steps"] * 50 == 5_000 and pcpo["cost_gamma"] == 1.0 and pcpo["cost_limit_margin"] == 0.6
     assert pcpo["constraint"] == "relative"
     # No margin where every h_C is 0 (no policy would be feasible), none for the baselines.
     assert "cost_limit_margin" not in default_hyperparameters("pcpo", 50, "relational")
     assert "constraint" not in default_hyperparameters("pcpo", 50, "sequential")
+    assert default_hyperparameters("pcpo", 50, "sequential")["n_steps"] * 50 == 10_000  # Budgetary's batch only
     assert "cost_limit_margin" not in default_hyperparameters("fpo", 50, "budgetary")
     trpo = default_hyperparameters("trpo", 100)
     assert trpo["n_steps"] == 100 and "cost_gamma" not in trpo

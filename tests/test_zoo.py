@@ -13,7 +13,13 @@ import yaml
 from conftest import gym_patches_undone as _gym_patches_undone
 
 from sb3_polco import FPO, PCPO, TRPO
-from sb3_polco.algos.defaults import COST_ALGO_KWARGS, DEFAULT_ALGO_KWARGS, PCPO_CONSTRAINT_KWARGS
+from sb3_polco.algos.defaults import (
+    BATCH_STEPS,
+    COST_ALGO_KWARGS,
+    DEFAULT_ALGO_KWARGS,
+    PCPO_BATCH_STEPS,
+    PCPO_CONSTRAINT_KWARGS,
+)
 from sb3_polco.cli.main import _train_settings as train_settings
 from sb3_polco.cli.main import build_parser, main
 from sb3_polco.cli.training import TrainSettings
@@ -75,8 +81,9 @@ def test_shipped_config_loads_and_validates(stem, env_id):
     assert (settings.env, settings.algo, settings.policy) == (env_id, algo, policy)
     assert settings.interpreter is None and not settings.ground_truth  # pretrained:<kind> -> pre-train in the run
     kwargs = settings.algo_kwargs
-    # The values of training.py (what `polco train` uses) and the paper's 10,000-step batches.
-    assert kwargs["n_steps"] * settings.n_envs == 10_000
+    # The values of algos/defaults.py (what `polco train` uses): the paper's 10,000-step batches, PCPO's on Budgetary.
+    batch = PCPO_BATCH_STEPS.get(kind_of(env_id), BATCH_STEPS) if algo == "pcpo" else BATCH_STEPS
+    assert kwargs["n_steps"] * settings.n_envs == batch
     for key, value in DEFAULT_ALGO_KWARGS.items():
         assert kwargs[key] == value, f"{path} [{env_id}]: {key}={kwargs[key]!r}, training.py has {value!r}"
     if algo != "trpo":

@@ -33,22 +33,32 @@ COST_ALGO_KWARGS = {"cost_gamma": 1.0, "cost_gae_lambda": 0.9}
 #: feasible.
 PCPO_CONSTRAINT_KWARGS = {Kind.BUDGETARY: {"constraint": "relative", "cost_limit_margin": 0.6}}
 
+#: Env steps per update: the paper's 10,000 (Table 4), but 5,000 for PCPO on Budgetary, which then updates twice
+#: as often per env step. At 1M steps over 3 seeds (docs/RESULTS.md, "Learning check"), against 10,000: J_R
+#: 4.95 -> 5.28 (0.83 -> 0.88 of the oracle's), Δ_C −1.62 -> −1.83, Δ_C at h_C = 0 +0.29 -> +0.31, at h_C = 1
+#: +2.03 -> +1.55; on train-split texts J_R 4.93 -> 5.22 with h_C = 0 at +0.20..+0.54 (10,000: +0.20..+0.36).
+#: Measured on Budgetary only; the other kinds and algorithms keep the paper's batch.
+BATCH_STEPS = 10_000
+PCPO_BATCH_STEPS = {Kind.BUDGETARY: 5_000}
+
 
 def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: Kind | str = Kind.BUDGETARY) -> dict[str, Any]:
     """The hyperparameters ``polco train`` (and the rl-zoo configs) give ``algo`` ("pcpo", "trpo" or "fpo") on a
     Hazard World VecEnv of ``n_envs`` envs of constraint ``kind``: :data:`DEFAULT_ALGO_KWARGS`, the cost ones but
-    for TRPO, PCPO's constraint on Budgetary (:data:`PCPO_CONSTRAINT_KWARGS`), and 10,000-step batches
-    (``n_steps = 10000 // n_envs``). For the SB3 API::
+    for TRPO, PCPO's constraint on Budgetary (:data:`PCPO_CONSTRAINT_KWARGS`), and batches of :data:`BATCH_STEPS`
+    env steps (:data:`PCPO_BATCH_STEPS` for PCPO; ``n_steps = batch // n_envs``). For the SB3 API::
 
         PCPO("PolcoPolicy", env, **default_hyperparameters("pcpo", env.num_envs, env.kind))
     """
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r}; expected one of {', '.join(ALGOS)}")
-    kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, 10_000 // n_envs)}
+    kind = Kind(kind)
+    batch = PCPO_BATCH_STEPS.get(kind, BATCH_STEPS) if algo == "pcpo" else BATCH_STEPS
+    kwargs = {**DEFAULT_ALGO_KWARGS, "n_steps": max(1, batch // n_envs)}
     if algo != "trpo":
         kwargs.update(COST_ALGO_KWARGS)
     if algo == "pcpo":
-        kwargs.update(PCPO_CONSTRAINT_KWARGS.get(Kind(kind), {}))
+        kwargs.update(PCPO_CONSTRAINT_KWARGS.get(kind, {}))
     return kwargs
 
 

@@ -8,7 +8,7 @@ is outside the checkpoint: not the envs' episodes in progress, the RNG states, n
 resumed run loads the checkpoint and makes the same restart, so it continues exactly as the uninterrupted run did.
 
 The price: at each checkpoint the ``n_envs`` episodes in progress are cut short (treated as the end of a rollout).
-Every 25 updates of 10,000 steps, that is 50 of about 1,500 episodes.
+Every 25 updates of 5,000 steps (the Budgetary default), that is 50 of about 1,100 episodes.
 """
 
 from __future__ import annotations

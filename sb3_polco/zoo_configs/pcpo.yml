@@ -7,7 +7,7 @@
 # Where the values come from:
 # - sb3_polco/algos/defaults.py (what `polco train` uses): DEFAULT_ALGO_KWARGS (gamma, gae_lambda, target_kl,
 #   batch_size, sub_sampling_factor, fisher_sub_sampling_factor, n_critic_updates, cg_max_steps),
-#   COST_ALGO_KWARGS (cost_gamma, cost_gae_lambda), n_steps = 10000 // n_envs;
+#   COST_ALGO_KWARGS (cost_gamma, cost_gae_lambda), n_steps = 10000 // n_envs (PCPO on Budgetary: 5000 // n_envs);
 # - the paper's Table 4: gamma 0.99, GAE lambda 0.95, gamma_C 1.0, lambda_C 0.9, batches of 10,000 env
 #   steps (n_envs 50 x n_steps 200; 200 is also the rollout length);
 # - n_timesteps 1000000 is the `polco train` default. The paper trains 2,500 updates (25M env steps) with
@@ -29,7 +29,7 @@ HazardWorld-Budgetary-v0:
   policy: PolcoPolicy
   policy_kwargs:
     interpreter: pretrained:budgetary
-  n_steps: 200
+  n_steps: 100  # 5,000-step updates for PCPO on Budgetary: sb3_polco/algos/defaults.py, PCPO_BATCH_STEPS
   batch_size: 1000
   gamma: 0.99
   gae_lambda: 0.95

@@ -37,7 +37,7 @@ class PCPO(CostTRPO):
     true cost ``info[cost_info_key]``; see :meth:`_estimate_costs` for estimated costs (POLCO's interpreter).
 
     The arguments shared with TRPO have sb3-contrib's defaults (the paper uses ``target_kl=1e-3``, ``gamma=0.99``,
-    ``gae_lambda=0.95`` and a batch of 10,000 steps); ``polco train``'s are in
+    ``gae_lambda=0.95`` and a batch of 10,000 steps; ``polco train`` uses 5,000 on Budgetary); ``polco train``'s are in
     :func:`sb3_polco.algos.defaults.default_hyperparameters`.
 
     :param projection: ``"kl"`` (project in the Fisher norm, L = H) or ``"l2"`` (Euclidean, L = I)
