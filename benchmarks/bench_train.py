@@ -4,8 +4,9 @@ defaults, alone and beside a busy process, with MiniGrid's single-env steps/s fr
 Each measurement runs in a fresh process that sets up torch exactly as ``polco train`` does
 (:func:`sb3_polco.runtime.configure_torch`), builds the model ``polco train`` would build (Budgetary, crowd texts
 when a data folder is given, the interpreter on), takes one warm-up update, then times ``--updates`` updates of
-``learn`` (rollouts and ``train()``, 10,000 steps each). "busy" starts a second process that keeps one core busy
-(a pure-Python loop) for the whole measurement, as another job on a shared 2-core machine would. Rows are
+``learn`` (rollouts and ``train()``, one default batch each: 5,000 steps for PCPO on Budgetary, 10,000 for TRPO).
+"busy" starts a second process that keeps one core busy (a pure-Python loop) for the whole measurement, as another
+job on a shared 2-core machine would. Rows are
 interleaved over ``--repeats`` rounds and the best round of each row is reported (a slow spell of the machine
 then hits every row alike).
 
@@ -118,7 +119,7 @@ def main() -> None:
     parser.add_argument("--data-dir", default=os.environ.get("POLCO_DATA_DIR"))
     parser.add_argument("--interpreter", help="a budgetary interpreter file (default: pre-train a small one)")
     parser.add_argument("--methods", nargs="+", choices=sorted(METHODS), default=list(METHODS))
-    parser.add_argument("--updates", type=int, default=3, help="timed updates per measurement (10,000 steps each)")
+    parser.add_argument("--updates", type=int, default=3, help="timed updates per measurement (one default batch each)")
     parser.add_argument("--repeats", type=int, default=2, help="interleaved rounds; the best round of each row counts")
     parser.add_argument("--no-busy", action="store_true", help="skip the rows beside a busy process")
     parser.add_argument("--device", default="cpu")
