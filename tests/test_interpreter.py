@@ -61,11 +61,14 @@ def test_shapes_and_step_api(kind):
     assert mask.shape == (3, 7, 7) and isinstance(h, float)
 
 
-def test_step_api_matches_sequence_forward():
-    """Stepping env by env (with memory) gives the masks of one pass over the whole sequence."""
+@pytest.mark.parametrize("kind", ["sequential", "relational"])
+def test_step_api_matches_sequence_forward(kind):
+    """Stepping env by env (with memory: the LSTM, or the seen map) gives the masks of one pass over the whole
+    sequence (Stage 1's path: the seen map replayed from the recorded views and actions)."""
     torch.manual_seed(0)
-    model = ConstraintInterpreter(InterpreterConfig("sequential"), Vocabulary.build(TEXTS)).eval()
-    data = collect_rollouts("sequential", SyntheticTextSource("sequential"), 4, 30, seed=0)
+    model = ConstraintInterpreter(InterpreterConfig(kind), Vocabulary.build(TEXTS)).eval()
+    assert model.config.seen_map == (kind == "relational")
+    data = collect_rollouts(kind, SyntheticTextSource(kind), 4, 30, seed=0)
     probs, cost_pred = predict_rollouts(model, data)
     state = None
     for t in range(30):
@@ -147,7 +150,8 @@ def test_the_dataclass_defaults_are_the_adopted_model(tmp_path, kind):
     config = InterpreterConfig(kind)
     assert config == default_config(kind)
     if kind == "relational":
-        assert (config.kernel_sizes, config.conv_activation) == ([1, 3, 3, 3], "leaky_relu")
+        assert (config.kernel_sizes, config.conv_activation, config.seen_map) == ([1, 3, 3, 3], "leaky_relu", True)
+        config = dataclasses.replace(config, seen_map=False)  # a file of that age read the view alone
     model = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()
     path = save_interpreter(model, tmp_path / "s.pt")
     payload = torch.load(path, weights_only=True)
@@ -155,9 +159,32 @@ def test_the_dataclass_defaults_are_the_adopted_model(tmp_path, kind):
     payload["config"]["memory_inputs"] = "visited"
     torch.save(payload, path)
     loaded = load_interpreter(path, kind=kind)
+    assert loaded.config.seen_map is False
     obs = _obs(6, np.random.default_rng(2))
     a, b = model.step(None, obs), loaded.step(None, obs)
     assert torch.equal(a.mask, b.mask) and a.text.shape == (6, model.mask_module.text_size)
+
+
+def test_the_seen_map_is_saved_with_the_model(tmp_path):
+    """A seen-map interpreter loads as one, and reads beyond the view: a hazard seen two steps ago behind the agent
+    changes the mask of the view it no longer shows."""
+    torch.manual_seed(0)
+    model = ConstraintInterpreter(InterpreterConfig("relational"), Vocabulary.build(TEXTS)).eval()
+    loaded = load_interpreter(save_interpreter(model, tmp_path / "r.pt"), kind="relational")
+    assert loaded.config.seen_map is True and loaded.config == model.config
+    with pytest.raises(ValueError, match="seen_map is for masks of where hazards are"):
+        InterpreterConfig("sequential", seen_map=True)
+    empty = {"image": np.full((1, 7, 7, 3), EMPTY, dtype=np.uint8), "mission": _obs(1, np.random.default_rng(0))["mission"]}
+    lava_ahead = {**empty, "image": empty["image"].copy()}
+    lava_ahead["image"][0, :, 4, 0] = LAVA  # a row of lava two cells ahead
+    turn = np.array([1])  # two right turns: the lava is now two cells behind the agent, out of view
+    masks = []
+    for first in (empty, lava_ahead):
+        state = loaded.step(None, first)
+        for _ in range(2):
+            state = loaded.step(state, empty, actions=turn, episode_starts=np.zeros(1, bool))
+        masks.append(state.mask)
+    assert not torch.equal(masks[0], masks[1])
 
 
 @pytest.mark.parametrize(("kind", "change", "named"), [

@@ -194,3 +194,18 @@ def test_interpreter_join_equals_pretraining_the_ensemble(tmp_path, capsys):
     assert main([*join, "--out", paths["bad"], paths["s0"], paths["s2"]]) == 2
     assert "member 1 was pre-trained with split_seed=2" in capsys.readouterr().err
     assert not (tmp_path / "bad.pt").exists()
+
+
+def test_pretrain_seen_map_switch(tmp_path, capsys):
+    from sb3_polco.interpreter import load_interpreter
+
+    tiny = ["--kind", "relational", "--text-source", "synthetic", "--trajectories", "20", "--rollout-length", "10",
+            "--epochs", "1", "--batch-trajectories", "8", "--threads", "1", "--json"]
+    for flag, seen in (([], True), (["--no-seen-map"], False)):
+        out = tmp_path / f"relational-{seen}.pt"
+        assert main(["pretrain", *tiny, "--out", str(out), *flag]) == 0
+        assert load_interpreter(out, kind="relational").config.seen_map is seen
+    capsys.readouterr()
+    bad = tmp_path / "sequential.pt"
+    assert main(["pretrain", *tiny[:1], "sequential", *tiny[2:], "--out", str(bad), "--seen-map"]) == 2
+    assert not bad.exists() and "seen_map is for masks" in capsys.readouterr().err

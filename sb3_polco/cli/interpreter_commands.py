@@ -19,9 +19,11 @@ KIND_CHOICES = ("budgetary", "relational", "sequential", "lavawall")
 def cmd_pretrain(args: argparse.Namespace) -> int:
     """Run Stage 1 and save the interpreter to ``--out``."""
     from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.model import InterpreterConfig
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain, pretrain_ensemble
 
     check_output_file(args.out, args.overwrite)  # before Stage 1, not after it
+    config = None if args.seen_map is None else InterpreterConfig(args.kind, seen_map=args.seen_map)
     settings = PretrainSettings(
         kind=args.kind,
         trajectories=args.trajectories,
@@ -34,6 +36,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         seed=args.seed,
         split_seed=args.split_seed,
         threads=args.threads,
+        config=config,
     )
     for name in ("trajectories", "rollout_length", "epochs", "batch_trajectories"):
         if getattr(settings, name) is not None and getattr(settings, name) < 1:
@@ -193,6 +196,11 @@ def register(subparsers) -> None:
         "--entity-permutations", action=argparse.BooleanOptionalAction, default=None,
         help="also fit on each train text with its hazards permuted and its key relabelled "
              "(default: on for relational and sequential; docs/INTERPRETER.md)",
+    )
+    p.add_argument(
+        "--seen-map", action=argparse.BooleanOptionalAction, default=None,
+        help="relational: the mask module reads the window of the cells seen this episode, not the view alone "
+             "(default: on for relational; docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--members", type=int, default=1,

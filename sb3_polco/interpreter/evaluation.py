@@ -14,23 +14,28 @@ import numpy as np
 import torch
 
 from sb3_polco.constraints import parse_key
+from sb3_polco.envs.constants import VIEW_SIZE
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.metrics import interpreter_metrics
 from sb3_polco.interpreter.model import ConstraintInterpreter
 from sb3_polco.interpreter.rule_based import RuleBasedInterpreter
 from sb3_polco.interpreter.rule_masks import rule_based_masks
+from sb3_polco.interpreter.seen_map import WINDOW, seen_windows
 from sb3_polco.text import TextSource
 
 
 @torch.no_grad()
-def predict_rollouts(model: ConstraintInterpreter, data: RolloutData, batch_trajectories: int = 250):
+def predict_rollouts(model: ConstraintInterpreter, data: RolloutData, batch_trajectories: int | None = None):
     """M̂_C probabilities and ĥ_C for every observation of ``data``.
 
     :param model: the interpreter
     :param data: trajectories (own cell already filled in from memory)
-    :param batch_trajectories: trajectories per forward pass
+    :param batch_trajectories: trajectories per forward pass (``None``: 250 trajectories' views, or as many seen-map
+        windows as hold the same number of cells, so that one pass's activations stay near 1 GB)
     :return: ``(probs (N, T, 7, 7) float32, cost_pred (N,) float32)``
     """
+    if batch_trajectories is None:
+        batch_trajectories = max(1, 250 * VIEW_SIZE**2 // (WINDOW**2 if model.config.seen_map else VIEW_SIZE**2))
     model.eval()
     n = len(data)
     probs = np.zeros(data.masks.shape, dtype=np.float32)
@@ -40,8 +45,11 @@ def predict_rollouts(model: ConstraintInterpreter, data: RolloutData, batch_traj
         ids = model.dense_ids(data.missions[rows])
         text = model.text_features(ids)
         cost_pred[rows] = model.threshold(ids).cpu().numpy()
-        types = torch.from_numpy(data.types[rows]).to(model.device)
-        logits, _ = model.mask_logits(types.transpose(0, 1), text)  # (T, B, 7, 7): one pass per trajectory batch
+        types = torch.from_numpy(data.types[rows])
+        if model.config.seen_map:
+            types = seen_windows(types, torch.from_numpy(data.actions[rows]))
+        # (T, B, 7, 7): one pass per trajectory batch
+        logits, _ = model.mask_logits(types.to(model.device).transpose(0, 1), text)
         logits = logits.transpose(0, 1)
         probs[rows] = torch.sigmoid(logits).cpu().numpy()
     return probs, cost_pred

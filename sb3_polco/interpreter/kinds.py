@@ -26,6 +26,8 @@ class KindSettings:
     :param epochs: Stage 1's passes over the trajectories
     :param lr: Stage 1's mask learning rate
     :param entity_permutations: whether Stage 1 adds entity-permuted copies of the fitting texts
+    :param seen_map: whether the mask module reads the window of the seen-cells memory
+        (:mod:`~sb3_polco.interpreter.seen_map`) rather than the view alone
     """
 
     conv_channels: tuple[int, ...]
@@ -34,6 +36,7 @@ class KindSettings:
     epochs: int
     lr: float
     entity_permutations: bool
+    seen_map: bool = False
 
 
 _BUDGETARY = KindSettings((32, 32), (1, 1), "relu", epochs=10, lr=1e-2, entity_permutations=False)
@@ -43,7 +46,7 @@ KIND_SETTINGS: dict[Kind, KindSettings] = {
     Kind.BUDGETARY: _BUDGETARY,
     Kind.LAVAWALL: _BUDGETARY,
     Kind.RELATIONAL: KindSettings((32, 32, 32, 32), (1, 3, 3, 3), "leaky_relu", epochs=12, lr=1e-2,
-                                  entity_permutations=True),
+                                  entity_permutations=True, seen_map=True),
     Kind.SEQUENTIAL: KindSettings((32, 32), (1, 1), "relu", epochs=8, lr=3e-3, entity_permutations=True),
 }
 

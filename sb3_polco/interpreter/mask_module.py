@@ -119,18 +119,19 @@ class MaskModule(nn.Module):
         return self.text_proj(self.text(ids))
 
     def cell_features(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
-        """:param types: (N, 7, 7) object ids
+        """:param types: (N, H, W) object ids: the 7x7 view, or the window of the seen map
+            (:mod:`~sb3_polco.interpreter.seen_map`)
         :param text: (N, text_dim) text vectors
-        :return: (N, C, 7, 7) per-cell features
+        :return: (N, C, H, W) per-cell features
         """
         obs = self.obs_embedding(types.long()).permute(0, 3, 1, 2)
-        tiled = text[:, :, None, None].expand(-1, -1, VIEW_SIZE, VIEW_SIZE)
+        tiled = text[:, :, None, None].expand(-1, -1, *types.shape[-2:])
         return self.convs(obs, tiled)
 
     def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
-        """:param types: (N, 7, 7) object ids
+        """:param types: (N, H, W) object ids (the view, or a seen-map window)
         :param text: (N, text_dim) text vectors from :meth:`encode_text`
-        :return: (N, 7, 7) logits of M̂_C
+        :return: (N, H, W) logits of M̂_C
         """
         return self.head(self.cell_features(types, text)).squeeze(1)
 

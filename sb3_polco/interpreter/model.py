@@ -24,18 +24,19 @@ import torch
 from torch import nn
 
 from sb3_polco.constraints import Kind
-from sb3_polco.envs.constants import EMPTY
+from sb3_polco.envs.constants import EMPTY, VIEW_SIZE
 from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
 from sb3_polco.interpreter.ensemble import MaskEnsemble, SequentialMaskEnsemble, ThresholdEnsemble
 from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
+from sb3_polco.interpreter.seen_map import VIEW_IN_WINDOW, empty_map, update_seen_map, view_window, window
 from sb3_polco.interpreter.threshold_module import ThresholdModule
 from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary
 from sb3_polco.text.tokenizer import tokenize
 
 #: 2: only the adopted variants (one sequential memory, leaky ReLU for relational); 1: any variant
-CONFIG_VERSION = 2
+CONFIG_VERSION = 3
 
 
 @dataclass
@@ -66,6 +67,9 @@ class InterpreterConfig:
     :param max_budget: largest h_C the threshold module can output
     :param mission_length: token slots of the mission observation
     :param n_buckets: hash buckets of the env's tokenizer
+    :param seen_map: the mask module reads the window of the seen-cells memory around the view (cells within 3 of
+        it that were seen earlier this episode; :mod:`~sb3_polco.interpreter.seen_map`), not the view alone
+        (``None``: the kind's); not for sequential constraints
     :param members: 1 for one mask and one threshold module; K > 1 for a deep ensemble of K of each
         (:mod:`~sb3_polco.interpreter.ensemble`), made by :meth:`ConstraintInterpreter.ensemble` from K
         interpreters trained with different seeds
@@ -87,6 +91,7 @@ class InterpreterConfig:
     max_budget: int = 5
     mission_length: int = MISSION_LENGTH
     n_buckets: int = N_BUCKETS
+    seen_map: bool | None = None
     members: int = 1
 
     def __post_init__(self) -> None:
@@ -98,6 +103,10 @@ class InterpreterConfig:
             self.kernel_sizes = list(defaults.kernel_sizes)
         if self.conv_activation is None:
             self.conv_activation = defaults.conv_activation
+        if self.seen_map is None:
+            self.seen_map = defaults.seen_map
+        if self.seen_map and self.kind.is_sequential:
+            raise ValueError("InterpreterConfig: seen_map is for masks of where hazards are, not sequential ones")
         if not isinstance(self.members, int) or self.members < 1:
             raise ValueError(f"InterpreterConfig: members={self.members!r}; expected a positive integer")
 
@@ -111,11 +120,14 @@ class InterpreterConfig:
         :raises OlderInterpreterError: the config of a model variant this version no longer has
         """
         data = dict(data)
-        older = _older_variant(data) if data.pop("version", 1) < CONFIG_VERSION else ""
+        version = data.pop("version", 1)
+        older = _older_variant(data) if version < 2 else ""
         if older:
             raise OlderInterpreterError(f"made by an older version of sb3_polco ({older}); pre-train it again with "
                                         "`polco pretrain` (or retrain the agent that holds it)")
         data.pop("memory_inputs", None)  # "visited", the one memory left
+        if version < 3:
+            data.setdefault("seen_map", False)  # files from before the seen map read the view alone
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
@@ -171,6 +183,8 @@ class InterpreterState:
     :param cost_limit: (n,) float: ĥ_C of the current episode's text
     :param text: (n, text_dim) float: cached text vector of the current mission (computed at episode start)
     :param hidden: sequential only: memory LSTM state ``(h, c)``, each (1, n, memory_dim); else ``None``
+    :param seen: seen-map interpreters only: (n, SIZE, SIZE) long, the types seen this episode in the agent's frame
+        (:mod:`~sb3_polco.interpreter.seen_map`); else ``None``
     """
 
     own_cell: torch.Tensor
@@ -181,6 +195,7 @@ class InterpreterState:
     cost_limit: torch.Tensor
     text: torch.Tensor
     hidden: tuple[torch.Tensor, torch.Tensor] | None = None
+    seen: torch.Tensor | None = None
 
     @property
     def n_envs(self) -> int:
@@ -196,12 +211,14 @@ class InterpreterState:
         :param idx: an index over the env axis (slice, int array or bool mask)
         """
         hidden = None if self.hidden is None else (self.hidden[0][:, idx].clone(), self.hidden[1][:, idx].clone())
-        fields = {f.name: getattr(self, f.name)[idx].clone() for f in dataclasses.fields(self) if f.name != "hidden"}
+        fields = {f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[idx].clone()
+                  for f in dataclasses.fields(self) if f.name != "hidden"}
         return InterpreterState(**fields, hidden=hidden)
 
     def detach(self) -> InterpreterState:
         hidden = None if self.hidden is None else (self.hidden[0].detach(), self.hidden[1].detach())
-        fields = {f.name: getattr(self, f.name).detach() for f in dataclasses.fields(self) if f.name != "hidden"}
+        fields = {f.name: None if getattr(self, f.name) is None else getattr(self, f.name).detach()
+                  for f in dataclasses.fields(self) if f.name != "hidden"}
         return InterpreterState(**fields, hidden=hidden)
 
 
@@ -349,7 +366,9 @@ class ConstraintInterpreter(nn.Module):
     def mask_logits(self, types: torch.Tensor, text: torch.Tensor, hidden=None, episode_starts=None):
         """M̂_C logits over a sequence of views, in one call shape for every kind.
 
-        :param types: (T, B, 7, 7) object types with the own cell filled in (T = 1 for single views)
+        :param types: (T, B, 7, 7) object types with the own cell filled in (T = 1 for single views); a seen-map
+            interpreter also takes the windows of the seen map, (T, B, WINDOW, WINDOW) (:func:`.seen_map.seen_windows`),
+            and reads a 7x7 view as a fresh episode's (nothing seen around it)
         :param text: (B, text_size) text vectors (:meth:`text_features`)
         :param hidden: the memory before the sequence (``None``: empty; kinds without memory ignore it)
         :param episode_starts: (T, B) bool episode starts inside the sequence (the memory is emptied there)
@@ -359,8 +378,13 @@ class ConstraintInterpreter(nn.Module):
         if self.sequential:
             return self.mask_module(types, text, hidden, episode_starts)
         steps, batch = types.shape[:2]
-        logits = self.mask_module(types.reshape(steps * batch, *types.shape[2:]), text.repeat(steps, 1))
-        return logits.view(steps, batch, *types.shape[2:]), None
+        flat = types.reshape(steps * batch, *types.shape[2:])
+        if self.config.seen_map:
+            windows = view_window(flat) if flat.shape[-1] == VIEW_SIZE else flat
+            logits = self.mask_module(windows, text.repeat(steps, 1))[:, VIEW_IN_WINDOW[0], VIEW_IN_WINDOW[1]]
+        else:
+            logits = self.mask_module(flat, text.repeat(steps, 1))
+        return logits.reshape(steps, batch, VIEW_SIZE, VIEW_SIZE), None
 
     # ---------------------------------------------------------------- acting
     def initial_state(self, n_envs: int) -> InterpreterState:
@@ -376,6 +400,7 @@ class ConstraintInterpreter(nn.Module):
             cost_limit=torch.zeros(n_envs, device=d),
             text=torch.zeros(n_envs, self.mask_module.text_size, device=d),
             hidden=hidden,
+            seen=empty_map(n_envs, d) if self.config.seen_map else None,
         )
 
     @torch.no_grad()
@@ -442,7 +467,10 @@ class ConstraintInterpreter(nn.Module):
         if state.hidden is not None:
             keep = (~starts).float().view(1, n, 1)
             memory = (state.hidden[0] * keep, state.hidden[1] * keep)
-        logits, hidden = self.mask_logits(types[None], text, memory)
+        seen = None
+        if state.seen is not None:
+            seen = update_seen_map(state.seen, types, actions, state.front, starts)
+        logits, hidden = self.mask_logits((types if seen is None else window(seen))[None], text, memory)
         logits = logits[0]
         return InterpreterState(
             own_cell=own,
@@ -453,6 +481,7 @@ class ConstraintInterpreter(nn.Module):
             cost_limit=cost_limit,
             text=text,
             hidden=hidden,
+            seen=seen,
         )
 
     @torch.no_grad()

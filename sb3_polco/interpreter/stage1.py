@@ -34,6 +34,7 @@ from sb3_polco.interpreter.evaluation import predict_rollouts
 from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.metrics import interpreter_metrics
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig, default_config
+from sb3_polco.interpreter.seen_map import seen_windows
 from sb3_polco.interpreter.text_source import split_texts
 from sb3_polco.text import TextSource, Vocabulary, make_text_source
 
@@ -144,8 +145,10 @@ def _dense_ids(model, missions, word_dropout: float) -> torch.Tensor:
     return ids
 
 
-def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajectory: int, word_dropout: float):
-    """BCE over the cells of ``steps_per_trajectory`` random valid observations of each trajectory."""
+def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajectory: int, word_dropout: float,
+                        windows: np.ndarray | None = None):
+    """BCE over the cells of ``steps_per_trajectory`` random valid observations of each trajectory (their views, or
+    their seen-map ``windows`` (N, T, WINDOW, WINDOW) for a seen-map interpreter)."""
     n_steps = data.rollout_length
     # Draw among valid observations: invalid ones sit at the end of a trajectory, so a draw below the
     # number of valid steps is always valid.
@@ -153,7 +156,7 @@ def _nonsequential_loss(model, data: RolloutData, rows, rng, steps_per_trajector
     t = (rng.random((len(rows), steps_per_trajectory)) * n_valid[:, None]).astype(np.int64)
     t = np.minimum(t, n_steps - 1)
     r = np.repeat(rows, steps_per_trajectory)
-    types = torch.from_numpy(data.types[r, t.ravel()])
+    types = torch.from_numpy((data.types if windows is None else windows)[r, t.ravel()])
     target = torch.from_numpy(data.masks[r, t.ravel()]).float()
     ids = _dense_ids(model, data.missions[rows], word_dropout)
     text = model.text_features(ids).repeat_interleave(steps_per_trajectory, 0)
@@ -474,6 +477,8 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         optimizer, lambda u: 0.5 * (1 + math.cos(math.pi * min(u, total_updates) / total_updates))
     )
     cost_limits = torch.from_numpy(data.cost_limits)
+    # The seen map is a fixed function of each trajectory's views and actions: replayed once, not per batch.
+    windows = seen_windows(data.types, data.actions).numpy() if config.seen_map else None
 
     history, best_mask, best_threshold, mask_state, threshold_state = [], None, None, None, None
     bar = tqdm(total=s.epochs * n_batches, desc=f"pretrain {kind}", disable=not progress)
@@ -492,7 +497,8 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
                 for _ in range(chunks):
                     scheduler.step()
             else:
-                bce_t, ids = _nonsequential_loss(model, data, rows, rng, s.steps_per_trajectory, s.word_dropout)
+                bce_t, ids = _nonsequential_loss(model, data, rows, rng, s.steps_per_trajectory, s.word_dropout,
+                                                 windows)
                 mse_t = threshold_loss(ids)
                 optimizer.zero_grad(set_to_none=True)
                 (bce_t + mse_t).backward()
