@@ -42,6 +42,19 @@ def test_crowd_and_synthetic_texts_never_share_an_interpreter(small_stage1, data
     assert len(list(small_stage1.glob("budgetary-n8-s0-*.pt"))) == 2
 
 
+def test_a_new_default_model_never_loads_an_older_cached_file(small_stage1, monkeypatch):
+    import dataclasses
+
+    from sb3_polco.constraints import Kind
+    from sb3_polco.interpreter import kinds
+
+    first = cache.pretrained_interpreter("relational", 8, text_source="synthetic", progress=False, log=None)
+    view_only = dataclasses.replace(kinds.KIND_SETTINGS[Kind.RELATIONAL], seen_map=False)
+    monkeypatch.setitem(kinds.KIND_SETTINGS, Kind.RELATIONAL, view_only)
+    second = cache.pretrained_interpreter("relational", 8, text_source="synthetic", progress=False, log=None)
+    assert second != first and first.is_file() and second.is_file()
+
+
 def test_the_placeholder_sets_the_stage1_budget_and_is_checked(small_stage1):
     env = HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic")
     PCPO("PolcoPolicy", env, policy_kwargs={"interpreter": "pretrained:budgetary:9"}, **SMALL)

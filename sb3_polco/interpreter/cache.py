@@ -65,10 +65,14 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "sb3_polco"
 
 
-def _texts_digest(source) -> str:
-    """A digest of every text a source serves: the cache key of the interpreter trained on them."""
+def _cache_digest(source) -> str:
+    """A digest of every text a source serves and of the kind's default model: the cache key of the interpreter
+    trained on them (a new default model, e.g. the relational seen map, never loads a file made for an older one)."""
+    from sb3_polco.interpreter.model import default_config
+
     texts = {key: source.texts(key) for key in source.keys}
-    data = json.dumps({"source": type(source).__name__, "kind": source.kind, "texts": texts}, sort_keys=True)
+    data = json.dumps({"source": type(source).__name__, "kind": str(source.kind), "texts": texts,
+                       "config": default_config(source.kind).to_dict()}, sort_keys=True)
     return hashlib.sha256(data.encode()).hexdigest()[:12]
 
 
@@ -78,27 +82,29 @@ def pretrained_interpreter(
     data_dir: str | None = None,
     text_source: str = "auto",
     progress: bool = True,
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] | None = print,
 ) -> Path:
     """A Stage-1 interpreter file for ``kind``, pre-trained (seed 0) on the train-split texts the env will use, the
-    first time it is asked for, and cached in ``cache_dir()/interpreters/<kind>-n<trajectories>-s0-<texts>.pt``.
+    first time it is asked for, and cached in ``cache_dir()/interpreters/<kind>-n<trajectories>-s0-<digest>.pt``.
 
-    The training texts are part of the name (a digest of all of them), so crowd-sourced and synthetic texts,
-    or another data folder, never share a file. Every seed of a method uses the same interpreter, as in the paper.
+    The training texts and the kind's default model are part of the name (a digest of them), so crowd-sourced and
+    synthetic texts, another data folder, or a model of another version, never share a file. Every seed of a
+    method uses the same interpreter, as in the paper.
 
     :param kind: constraint kind
     :param trajectories: random-policy trajectories of Stage 1
     :param data_dir: the crowd-sourced texts (else ``$POLCO_DATA_DIR``, else the synthetic ones)
     :param text_source: "auto", "crowd" or "synthetic"
     :param progress: show Stage 1's progress bar
-    :param log: where to say what happens
+    :param log: where to say what happens (``None``: nowhere)
     """
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
     from sb3_polco.text import make_text_source
 
+    log = log or (lambda *_: None)
     source = make_text_source(kind, "train", data_dir=data_dir, source=text_source)
-    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0-{_texts_digest(source)}.pt"
+    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0-{_cache_digest(source)}.pt"
     if path.is_file():
         log(f"using the cached pre-trained interpreter {path}")
         return path
