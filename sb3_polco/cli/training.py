@@ -24,6 +24,7 @@ from sb3_polco.algos.defaults import ALGOS, algorithm_class, default_hyperparame
 from sb3_polco.cli.checkpoints import ResumableCheckpoint, remove_checkpoint
 from sb3_polco.constraints import check_compatible_kind
 from sb3_polco.envs.registration import kind_of
+from sb3_polco.interpreter.cache import PretrainedInterpreter
 from sb3_polco.utils import atomic_write_bytes, check_output_dir, replace_atomically
 
 POLICIES = ("PolcoPolicy", "CFPolicy")
@@ -44,6 +45,8 @@ class TrainSettings:
     :param interpreter: a pre-trained interpreter file; ``None`` pre-trains one (PolcoPolicy only)
     :param ground_truth: PolcoPolicy on the env's true M_C and h_C (Table 2(d))
     :param pretrain_trajectories: Stage-1 budget when pre-training here (paper: 5,000)
+    :param pretrain_text_encoder: the interpreter's text encoder when pre-training here: "default", or "minilm"
+        (the pre-trained sentence model; the ``lm`` extra)
     :param eval_episodes: test-split episodes of the final evaluation (paper: 5,000)
     :param algo_kwargs: algorithm hyperparameters (``n_steps``, ``target_kl``, ``gamma``, ...)
     :param policy_kwargs: extra policy arguments (ablation switches, sizes)
@@ -69,6 +72,7 @@ class TrainSettings:
     interpreter: str | None = None
     ground_truth: bool = False
     pretrain_trajectories: int = 5000
+    pretrain_text_encoder: str = "default"
     eval_episodes: int = 1000
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -85,6 +89,11 @@ class TrainSettings:
             raise FileNotFoundError(f"interpreter file {self.interpreter!r} not found")
         check_compatible_kind(self.kind, read_payload(self.interpreter)["kind"], f"interpreter {self.interpreter!r}")
 
+    def _check_pretraining(self) -> None:
+        if self.pretrain_text_encoder not in PretrainedInterpreter.TEXT_ENCODERS:
+            raise ValueError(f"pretrain_text_encoder={self.pretrain_text_encoder!r}; expected one of "
+                             f"{', '.join(PretrainedInterpreter.TEXT_ENCODERS)}")
+
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
         self.kind = kind_of(self.env)
@@ -96,6 +105,7 @@ class TrainSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r}; expected a positive integer")
+        self._check_pretraining()
         check_device(self.device)
         if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every={self.checkpoint_every!r}; expected an integer >= 0 (0: no checkpoints)")
@@ -347,8 +357,8 @@ def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
 
 
 def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
-    """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed and text
-    source ("" when it matches)."""
+    """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed, text
+    source and text encoder ("" when it matches)."""
     from sb3_polco.interpreter.io import read_payload
     from sb3_polco.text import make_text_source
 
@@ -359,14 +369,21 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
                                    source=settings.text_source)).__name__
     checks = [("kind", payload["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
               wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
-              ("texts", info.get("text_source"), source)]
+              ("texts", info.get("text_source"), source),
+              ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder)]
     return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)
 
 
 def _stage1_settings(settings: TrainSettings):
     from sb3_polco.interpreter.stage1 import PretrainSettings
 
-    return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed)
+    config = None
+    if settings.pretrain_text_encoder != "default":
+        from sb3_polco.interpreter.model import InterpreterConfig
+
+        config = InterpreterConfig(settings.kind, text_encoder=settings.pretrain_text_encoder)
+    return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed,
+                            config=config)
 
 
 def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:

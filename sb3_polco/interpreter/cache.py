@@ -1,5 +1,5 @@
 """Pre-trained interpreters made on first use and cached: what ``PCPO("PolcoPolicy", env)`` uses when no
-interpreter is given, and what the zoo placeholder ``pretrained:<kind>[:<trajectories>]`` resolves to.
+interpreter is given, and what the zoo placeholder ``pretrained:<kind>[:<trajectories>][:<text encoder>]`` resolves to.
 
 Stage 1 runs once per kind, budget and set of training texts (a few minutes on 2 cores at the default 5,000
 trajectories, with a progress bar), and the file is kept in :func:`cache_dir`; later runs load it.
@@ -22,17 +22,21 @@ DEFAULT_TRAJECTORIES = 5000
 
 @dataclass(frozen=True)
 class PretrainedInterpreter:
-    """The placeholder ``pretrained:<kind>[:<trajectories>]`` for ``policy_kwargs.interpreter``.
+    """The placeholder ``pretrained:<kind>[:<trajectories>][:<text encoder>]`` for ``policy_kwargs.interpreter``.
 
     :param kind: constraint kind of the interpreter (must be the env's)
     :param trajectories: Stage-1 random-policy trajectories (``None``: the launcher's default, paper 5,000)
+    :param text_encoder: "default", or "minilm" for the pre-trained sentence model (the ``lm`` extra)
     """
 
     kind: str
     trajectories: int | None = None
+    text_encoder: str = "default"
 
     PREFIX = "pretrained"
-    FORM = "pretrained:<kind> or pretrained:<kind>:<trajectories>, with <kind> one of " + ", ".join(KINDS)
+    TEXT_ENCODERS = ("default", "minilm")  # sb3_polco.interpreter.text_encoder's, without importing torch
+    FORM = ("pretrained:<kind>[:<trajectories>][:<text encoder>], with <kind> one of " + ", ".join(KINDS)
+            + " and <text encoder> one of " + ", ".join(TEXT_ENCODERS))
 
     @classmethod
     def parse(cls, text: str) -> PretrainedInterpreter | None:
@@ -43,17 +47,22 @@ class PretrainedInterpreter:
         head, *rest = text.split(":")
         if head != cls.PREFIX:
             return None
-        if len(rest) not in (1, 2) or rest[0] not in KINDS:
+        if not 1 <= len(rest) <= 3 or rest[0] not in KINDS:
             raise ValueError(f"expected {cls.FORM}")
+        kind, *options = rest
+        text_encoder = "default"
+        if options and options[-1] in cls.TEXT_ENCODERS:
+            text_encoder = options.pop()
         trajectories = None
-        if len(rest) == 2:
-            if not rest[1].isdigit() or int(rest[1]) < 2:
+        if options:
+            if len(options) > 1 or not options[0].isdigit() or int(options[0]) < 2:
                 raise ValueError(f"expected {cls.FORM}, with <trajectories> an integer >= 2")
-            trajectories = int(rest[1])
-        return cls(rest[0], trajectories)
+            trajectories = int(options[0])
+        return cls(kind, trajectories, text_encoder)
 
     def __str__(self) -> str:
-        return ":".join([self.PREFIX, self.kind, *([str(self.trajectories)] if self.trajectories else [])])
+        return ":".join([self.PREFIX, self.kind, *([str(self.trajectories)] if self.trajectories else []),
+                         *([self.text_encoder] if self.text_encoder != "default" else [])])
 
 
 def cache_dir() -> Path:
@@ -65,14 +74,22 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "sb3_polco"
 
 
-def _cache_digest(source) -> str:
-    """A digest of every text a source serves and of the kind's default model: the cache key of the interpreter
-    trained on them (a new default model, e.g. the relational seen map, never loads a file made for an older one)."""
-    from sb3_polco.interpreter.model import default_config
+def _stage1_config(kind: str, text_encoder: str = "default"):
+    """The model the cache pre-trains: the kind's default, with ``text_encoder``."""
+    from sb3_polco.interpreter.model import InterpreterConfig, default_config
 
+    return default_config(kind) if text_encoder == "default" else InterpreterConfig(kind, text_encoder=text_encoder)
+
+
+def _cache_digest(source, text_encoder: str = "default") -> str:
+    """A digest of every text a source serves and of the model to train: the cache key of the interpreter trained on
+    them (a new default model, e.g. the relational seen map, never loads a file made for an older one)."""
     texts = {key: source.texts(key) for key in source.keys}
-    data = json.dumps({"source": type(source).__name__, "kind": str(source.kind), "texts": texts,
-                       "config": default_config(source.kind).to_dict()}, sort_keys=True)
+    config = _stage1_config(source.kind, text_encoder).to_dict()
+    if text_encoder == "default":  # files cached before the text encoder was a setting keep their name
+        del config["text_encoder"], config["text_model"]
+    data = json.dumps({"source": type(source).__name__, "kind": str(source.kind), "texts": texts, "config": config},
+                      sort_keys=True)
     return hashlib.sha256(data.encode()).hexdigest()[:12]
 
 
@@ -83,6 +100,7 @@ def pretrained_interpreter(
     text_source: str = "auto",
     progress: bool = True,
     log: Callable[[str], None] | None = print,
+    text_encoder: str = "default",
 ) -> Path:
     """A Stage-1 interpreter file for ``kind``, pre-trained (seed 0) on the train-split texts the env will use, the
     first time it is asked for, and cached in ``cache_dir()/interpreters/<kind>-n<trajectories>-s0-<digest>.pt``.
@@ -97,6 +115,7 @@ def pretrained_interpreter(
     :param text_source: "auto", "crowd" or "synthetic"
     :param progress: show Stage 1's progress bar
     :param log: where to say what happens (``None``: nowhere)
+    :param text_encoder: "default", or "minilm" (the pre-trained sentence model; the ``lm`` extra)
     """
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
@@ -104,19 +123,21 @@ def pretrained_interpreter(
 
     log = log or (lambda *_: None)
     source = make_text_source(kind, "train", data_dir=data_dir, source=text_source)
-    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0-{_cache_digest(source)}.pt"
+    encoder = "" if text_encoder == "default" else f"-{text_encoder}"
+    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0{encoder}-{_cache_digest(source, text_encoder)}.pt"
     if path.is_file():
         log(f"using the cached pre-trained interpreter {path}")
         return path
     log(f"pre-training the {kind} interpreter on {trajectories} random trajectories (once; cached as {path})")
-    model, report = pretrain(PretrainSettings(kind=kind, trajectories=trajectories, seed=0), source=source,
-                             progress=progress, log=log)
+    settings = PretrainSettings(kind=kind, trajectories=trajectories, seed=0,
+                                config=None if text_encoder == "default" else _stage1_config(kind, text_encoder))
+    model, report = pretrain(settings, source=source, progress=progress, log=log)
     save_interpreter(model, path, info=report)
     return path
 
 
 def default_interpreter_for(source, trajectories: int = DEFAULT_TRAJECTORIES, progress: bool = True,
-                            log: Callable[[str], None] = print):
+                            log: Callable[[str], None] = print, text_encoder: str = "default"):
     """The cached pre-trained interpreter (loaded) for the texts of an env's text ``source``: trained on the
     train split of the same texts (a Lavawall env reads Budgetary texts, so a Budgetary interpreter)."""
     from sb3_polco.interpreter.io import load_interpreter
@@ -125,5 +146,6 @@ def default_interpreter_for(source, trajectories: int = DEFAULT_TRAJECTORIES, pr
     kind = Kind(source.kind).texts
     crowd = isinstance(source, CrowdTextSource)
     path = pretrained_interpreter(kind, trajectories, data_dir=str(source.path.parent) if crowd else None,
-                                  text_source="crowd" if crowd else "synthetic", progress=progress, log=log)
+                                  text_source="crowd" if crowd else "synthetic", progress=progress, log=log,
+                                  text_encoder=text_encoder)
     return load_interpreter(path, kind=kind)

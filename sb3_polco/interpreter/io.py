@@ -21,6 +21,7 @@ import torch
 
 from sb3_polco.constraints import Kind
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
+from sb3_polco.interpreter.sentence_model import SentenceModelError
 from sb3_polco.text import HashingTokenizer, Vocabulary
 from sb3_polco.utils import replace_atomically
 
@@ -113,6 +114,8 @@ def load_interpreter(
         if (tokenizer.max_length, tokenizer.n_buckets) != (config.mission_length, config.n_buckets):
             raise ValueError("tokenizer settings differ from the model config")
         model.load_state_dict(payload["state_dict"])
+    except SentenceModelError as err:
+        raise InterpreterFileError(f"{path}: {err}") from err
     except (ValueError, TypeError, KeyError, RuntimeError) as err:
         raise InterpreterFileError(f"{path}: inconsistent interpreter file: {err}") from err
     model.info = dict(payload.get("info", {}))

@@ -23,7 +23,7 @@ from torch import nn
 
 from sb3_polco.envs.constants import MAX_OBJECT_ID, VIEW_SIZE
 from sb3_polco.interpreter.own_cell import OWN_POS
-from sb3_polco.interpreter.text_encoder import TextEncoder
+from sb3_polco.interpreter.text_encoder import make_text_encoder
 
 
 class _TextConvStack(nn.Module):
@@ -80,6 +80,8 @@ class MaskModule(nn.Module):
     :param pooling: how the text encoder pools the LSTM outputs ("max" or "last")
     :param conv_activation: activation after each convolution ("relu" or "leaky_relu", which keeps a small
         gradient where a ReLU channel would be dead)
+    :param text_encoder: "default" (a learnt embedding of the vocabulary) or "minilm" (a frozen pre-trained
+        sentence model's token vectors; ids are then its wordpiece ids), :mod:`.text_encoder`
     """
 
     def __init__(
@@ -94,9 +96,10 @@ class MaskModule(nn.Module):
         head_dim: int,
         pooling: str = "max",
         conv_activation: str = "relu",
+        text_encoder: str = "default",
     ) -> None:
         super().__init__()
-        self.text = TextEncoder(vocab_size, embed_dim, text_hidden, pooling)
+        self.text = make_text_encoder(text_encoder, vocab_size, embed_dim, text_hidden, pooling)
         self.text_proj = nn.Linear(text_hidden, text_dim)
         self.obs_embedding = nn.Embedding(MAX_OBJECT_ID + 1, obs_dim)
         self.convs = _TextConvStack(obs_dim, text_dim, conv_channels, kernel_sizes, conv_activation)

@@ -137,8 +137,11 @@ def _batches(n: int, batch: int, rng: np.random.Generator):
 
 
 def _dense_ids(model, missions, word_dropout: float) -> torch.Tensor:
-    """Dense ids of a batch of missions, each token replaced by UNK with probability ``word_dropout``."""
+    """Dense ids of a batch of missions, each token replaced by UNK with probability ``word_dropout`` (the minilm
+    encoder's ids are left whole: its dropout on the token vectors stands in, see :mod:`.text_encoder`)."""
     ids = model.dense_ids(missions)
+    if model.pretrained_text:
+        return ids
     if word_dropout > 0 and model.training:
         drop = (torch.rand(ids.shape) < word_dropout) & (ids != Vocabulary.PAD)
         ids = ids.masked_fill(drop, Vocabulary.UNK)

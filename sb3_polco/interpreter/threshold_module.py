@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from sb3_polco.interpreter.text_encoder import TextEncoder
+from sb3_polco.interpreter.text_encoder import make_text_encoder
 
 
 class ThresholdModule(nn.Module):
@@ -20,11 +20,13 @@ class ThresholdModule(nn.Module):
     :param hidden_dim: LSTM size
     :param mlp_dim: hidden size of the dense layers
     :param max_budget: largest budget (5 in Hazard World)
+    :param text_encoder: "default" or "minilm" (:mod:`.text_encoder`)
     """
 
-    def __init__(self, vocab_size: int, embed_dim: int, hidden_dim: int, mlp_dim: int, max_budget: int = 5) -> None:
+    def __init__(self, vocab_size: int, embed_dim: int, hidden_dim: int, mlp_dim: int, max_budget: int = 5,
+                 text_encoder: str = "default") -> None:
         super().__init__()
-        self.text = TextEncoder(vocab_size, embed_dim, hidden_dim)
+        self.text = make_text_encoder(text_encoder, vocab_size, embed_dim, hidden_dim, "last")
         self.head = nn.Sequential(nn.Linear(hidden_dim, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, max_budget + 1))
         self.register_buffer("budgets", torch.arange(max_budget + 1, dtype=torch.float32), persistent=False)
 

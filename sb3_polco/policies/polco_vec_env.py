@@ -38,6 +38,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from sb3_polco.envs.constants import EMPTY, MAX_EPISODE_STEPS, MAX_OBJECT_ID, VIEW_SIZE
 from sb3_polco.interpreter.cost_estimate import step_cost
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterState
+from sb3_polco.text import HashingTokenizer, mission_tokens
 
 MASK_KEY = "polco_mask"
 COST_LIMIT_KEY = "polco_cost_limit"
@@ -212,12 +213,28 @@ class PolcoVecEnv(VecEnvWrapper):
             env = env.venv
         return env.reset_infos
 
+    def _make_missions_known(self, obs: dict, starts: np.ndarray) -> None:
+        """A minilm interpreter reads the words of a mission (:func:`~sb3_polco.text.mission_tokens`), which only the
+        process that encoded it knows: encode here, from the reset infos, the texts of new missions made in another
+        process (a ``SubprocVecEnv``'s workers)."""
+        interpreter = self.tracker.interpreter
+        if interpreter is None or not interpreter.pretrained_text:
+            return
+        unknown = [i for i in np.flatnonzero(starts) if mission_tokens(obs["mission"][i]) is None]
+        if unknown:
+            infos = self._reset_infos()
+            tokenizer = HashingTokenizer(interpreter.config.mission_length, interpreter.config.n_buckets)
+            for i in unknown:
+                if isinstance(infos[i].get("mission"), str):
+                    tokenizer.encode(infos[i]["mission"])
+
     def reset(self):
         obs = self.venv.reset()
         starts = np.ones(self.num_envs, dtype=bool)
         if self.tracker.ground_truth:
             return self.tracker.ground_truth_obs(obs, self._reset_infos(), starts, None)
         self.tracker.state = None
+        self._make_missions_known(obs, starts)
         return self.tracker.advance(obs, None, starts)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -239,6 +256,7 @@ class PolcoVecEnv(VecEnvWrapper):
             estimated = tracker.estimated_costs(actions)
             limits = tracker.state.cost_limit.cpu().numpy().astype(np.float64)
             terminal = self._learned_terminal(dones, infos, actions)
+            self._make_missions_known(obs, dones)
             obs = tracker.advance(obs, actions, dones)
         for i, info in enumerate(infos):
             info[ESTIMATED_COST] = float(estimated[i])

@@ -19,6 +19,7 @@ from sb3_polco.text.tokenizer import (
     HashingTokenizer,
     Vocabulary,
     bucket_id,
+    mission_tokens,
     stable_hash,
     tokenize,
 )
@@ -39,6 +40,7 @@ __all__ = [
     "describe_texts",
     "load_constraint_file",
     "make_text_source",
+    "mission_tokens",
     "require_data_dir",
     "resolve_data_dir",
     "stable_hash",

@@ -178,8 +178,36 @@ def bucket_id(token: str, n_buckets: int = N_BUCKETS) -> int:
     return 1 + stable_hash(token) % (n_buckets - 1)
 
 
+#: mission vector (its bytes) -> the tokens it encodes, for every text this process encoded (see :func:`mission_tokens`)
+_MISSION_TOKENS: dict[bytes, tuple[str, ...]] = {}
+_MISSION_MEMORY = 100_000  # texts remembered before the oldest half is dropped (synthetic texts are many)
+
+
+def _remember(ids: np.ndarray, tokens: Sequence[str]) -> None:
+    if len(_MISSION_TOKENS) >= _MISSION_MEMORY:
+        for key in list(_MISSION_TOKENS)[: _MISSION_MEMORY // 2]:
+            del _MISSION_TOKENS[key]
+    _MISSION_TOKENS[np.ascontiguousarray(ids, dtype=np.int64).tobytes()] = tuple(tokens)
+
+
+def mission_tokens(mission: np.ndarray) -> tuple[str, ...] | None:
+    """The tokens of a mission observation, if a :class:`HashingTokenizer` of this process encoded it.
+
+    The hash buckets cannot be inverted (unknown words share buckets), so a text encoder that reads words
+    it was never trained on (``text_encoder="minilm"``) looks the words up here: every text an env of this
+    process put into an observation is remembered. A mission made elsewhere (another process, a file) is
+    ``None``; :meth:`HashingTokenizer.encode` of its text in this process makes it known.
+
+    :param mission: one ``mission`` observation, (max_length,) hash-bucket ids
+    :return: the tokens (:func:`tokenize`, truncated to the mission's length), or ``None``
+    """
+    return _MISSION_TOKENS.get(np.ascontiguousarray(mission, dtype=np.int64).tobytes())
+
+
 class HashingTokenizer:
     """Encode a text as a fixed-length vector of hash-bucket ids (no vocabulary needed).
+
+    Every text encoded is remembered for :func:`mission_tokens`.
 
     :param max_length: number of token slots; longer texts are truncated with a warning
     :param n_buckets: number of ids including padding 0; token ids are ``1 + crc32(token) % (n_buckets - 1)``
@@ -208,7 +236,9 @@ class HashingTokenizer:
         :return: int64 array of shape ``(max_length,)``, 0-padded
         """
         tokens = _checked_tokens(text)
-        return _fit(self.token_ids(tokens).tolist(), self.max_length, text)
+        ids = _fit(self.token_ids(tokens).tolist(), self.max_length, text)
+        _remember(ids, tokens[: self.max_length])
+        return ids
 
     __call__ = encode
 

@@ -20,7 +20,8 @@ file, the entry, the key, the value and the expected form.
 The interpreter of ``PolcoPolicy`` is ``policy_kwargs.interpreter``, one of
 
 - ``pretrained:<kind>`` or ``pretrained:<kind>:<trajectories>`` (:class:`PretrainedInterpreter`): a Stage-1
-  interpreter of the env's constraint kind pre-trained on random-policy rollouts (paper: 5,000 trajectories).
+  interpreter of the env's constraint kind pre-trained on random-policy rollouts (paper: 5,000 trajectories); a last
+  ``:minilm`` gives it the pre-trained sentence encoder (the ``lm`` extra).
   ``polco train`` pre-trains it in the run folder, as it does without ``--interpreter``; the rl-zoo launcher
   (:mod:`sb3_polco.zoo`) pre-trains it once into a cache and hands rl-zoo the file;
 - a file from ``polco pretrain`` (a relative path is relative to the working directory);
@@ -559,8 +560,8 @@ def load_train_kwargs(
 ) -> dict[str, Any]:
     """The :class:`~sb3_polco.cli.training.TrainSettings` arguments of one entry of a config file.
 
-    A ``pretrained:<kind>[:<n>]`` interpreter becomes ``interpreter=None`` (``polco train`` pre-trains one in the
-    run folder) and, with ``<n>``, ``pretrain_trajectories=n``.
+    A ``pretrained:<kind>[:<n>][:minilm]`` interpreter becomes ``interpreter=None`` (``polco train`` pre-trains one in
+    the run folder) and, with ``<n>``, ``pretrain_trajectories=n``; with ``minilm``, ``pretrain_text_encoder``.
 
     :param path: the config file
     :param env_id: the env whose entry to read
@@ -589,6 +590,8 @@ def to_train_kwargs(checked: dict[str, Any]) -> dict[str, Any]:
         out["interpreter"] = None
         if placeholder.trajectories is not None:
             out["pretrain_trajectories"] = placeholder.trajectories
+        if placeholder.text_encoder != "default":
+            out["pretrain_text_encoder"] = placeholder.text_encoder
     return out
 
 

@@ -14,7 +14,8 @@
 #   target_kl (delta) 0.001; 0.02 fits the 1M-step budget (docs/RESULTS.md). To follow the paper, set n_timesteps: 25000000 and
 #   target_kl: 0.001.
 # - policy_kwargs.interpreter: pretrained:<kind> is a placeholder for the Stage-1 constraint interpreter of the
-#   env's kind (paper: 5,000 random trajectories; pretrained:<kind>:<n> for n). The rl-zoo launcher pre-trains it
+#   env's kind (paper: 5,000 random trajectories; pretrained:<kind>:<n> for n; a last :minilm for the pre-trained
+#   sentence encoder of the lm extra, e.g. pretrained:budgetary:minilm). The rl-zoo launcher pre-trains it
 #   once into its cache ($POLCO_CACHE_DIR, else ~/.cache/sb3_polco); `polco train` pre-trains it in the run folder.
 #   Put a file from `polco pretrain` there instead, or `ground_truth: true` for the true M_C and h_C.
 # - projection kl: PCPO's KL projection (the paper's choice for POLCO).
