@@ -375,13 +375,11 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
 
 
 def _stage1_settings(settings: TrainSettings):
+    from sb3_polco.interpreter.model import default_config
     from sb3_polco.interpreter.stage1 import PretrainSettings
 
-    config = None
-    if settings.pretrain_text_encoder != "default":
-        from sb3_polco.interpreter.model import InterpreterConfig
-
-        config = InterpreterConfig(settings.kind, text_encoder=settings.pretrain_text_encoder)
+    encoder = settings.pretrain_text_encoder
+    config = None if encoder == "default" else default_config(settings.kind, encoder)
     return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed,
                             config=config)
 

@@ -74,18 +74,13 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "sb3_polco"
 
 
-def _stage1_config(kind: str, text_encoder: str = "default"):
-    """The model the cache pre-trains: the kind's default, with ``text_encoder``."""
-    from sb3_polco.interpreter.model import InterpreterConfig, default_config
-
-    return default_config(kind) if text_encoder == "default" else InterpreterConfig(kind, text_encoder=text_encoder)
-
-
 def _cache_digest(source, text_encoder: str = "default") -> str:
     """A digest of every text a source serves and of the model to train: the cache key of the interpreter trained on
     them (a new default model, e.g. the relational seen map, never loads a file made for an older one)."""
+    from sb3_polco.interpreter.model import default_config
+
     texts = {key: source.texts(key) for key in source.keys}
-    config = _stage1_config(source.kind, text_encoder).to_dict()
+    config = default_config(source.kind, text_encoder).to_dict()
     if text_encoder == "default":  # files cached before the text encoder was a setting keep their name
         del config["text_encoder"], config["text_model"]
     data = json.dumps({"source": type(source).__name__, "kind": str(source.kind), "texts": texts, "config": config},
@@ -118,6 +113,7 @@ def pretrained_interpreter(
     :param text_encoder: "default", or "minilm" (the pre-trained sentence model; the ``lm`` extra)
     """
     from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.model import default_config
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
     from sb3_polco.text import make_text_source
 
@@ -130,7 +126,7 @@ def pretrained_interpreter(
         return path
     log(f"pre-training the {kind} interpreter on {trajectories} random trajectories (once; cached as {path})")
     settings = PretrainSettings(kind=kind, trajectories=trajectories, seed=0,
-                                config=None if text_encoder == "default" else _stage1_config(kind, text_encoder))
+                                config=None if text_encoder == "default" else default_config(kind, text_encoder))
     model, report = pretrain(settings, source=source, progress=progress, log=log)
     save_interpreter(model, path, info=report)
     return path

@@ -31,6 +31,7 @@ from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
 from sb3_polco.interpreter.seen_map import VIEW_IN_WINDOW, empty_map, update_seen_map, view_window, window
+from sb3_polco.interpreter.sentence_model import check_reference, reference, shared_model
 from sb3_polco.interpreter.text_encoder import TEXT_ENCODERS
 from sb3_polco.interpreter.threshold_module import ThresholdModule
 from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary, mission_tokens
@@ -122,8 +123,6 @@ class InterpreterConfig:
             raise ValueError(f"InterpreterConfig: text_encoder={self.text_encoder!r}; expected one of "
                              f"{', '.join(TEXT_ENCODERS)}")
         if self.text_encoder == "minilm" and self.text_model is None:
-            from sb3_polco.interpreter.sentence_model import reference
-
             self.text_model = reference()
         elif self.text_encoder == "default" and self.text_model is not None:
             raise ValueError("InterpreterConfig: text_model names the sentence model of text_encoder='minilm'")
@@ -171,12 +170,13 @@ def _older_variant(data: dict) -> str:
     return ""
 
 
-def default_config(kind: str) -> InterpreterConfig:
-    """The adopted sizes for a kind: ``InterpreterConfig(kind)``.
+def default_config(kind: str, text_encoder: str = "default") -> InterpreterConfig:
+    """The adopted sizes for a kind: ``InterpreterConfig(kind)``, with ``text_encoder``.
 
     :param kind: constraint kind
+    :param text_encoder: "default" or "minilm"
     """
-    return InterpreterConfig(kind)
+    return InterpreterConfig(kind, text_encoder=text_encoder)
 
 
 def _types(images) -> torch.Tensor:
@@ -271,8 +271,6 @@ class ConstraintInterpreter(nn.Module):
             text_encoder=c.text_encoder,
         )
         if c.text_encoder == "minilm":
-            from sb3_polco.interpreter.sentence_model import check_reference
-
             check_reference(c.text_model)
 
         def threshold_module():
@@ -375,8 +373,6 @@ class ConstraintInterpreter(nn.Module):
         return self._wordpiece_ids(texts)
 
     def _wordpiece_ids(self, texts: list[str]) -> torch.Tensor:
-        from sb3_polco.interpreter.sentence_model import shared_model
-
         return shared_model().wordpiece_ids(texts).to(self.device)
 
     def encode_text(self, text: str) -> torch.Tensor:
@@ -388,7 +384,7 @@ class ConstraintInterpreter(nn.Module):
 
         :param text: a constraint text
         """
-        ids = self.vocabulary.encode(text, self.config.mission_length)
+        ids = self.vocabulary.encode(text, self.config.mission_length)  # also the checks: no words, too long
         if self.pretrained_text:  # the env's tokens of the text, as dense_ids reads a mission
             return self._wordpiece_ids([" ".join(tokenize(text)[: self.config.mission_length])])
         if len(tokenize(text)) and not np.any(ids > Vocabulary.UNK):

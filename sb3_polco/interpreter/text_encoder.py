@@ -11,6 +11,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from sb3_polco.interpreter.sentence_model import FEATURE_DIM, shared_model
+
 #: the names ``InterpreterConfig.text_encoder`` and ``polco pretrain --text-encoder`` take
 TEXT_ENCODERS = ("default", "minilm")
 
@@ -77,8 +79,6 @@ class PretrainedTextEncoder(nn.Module):
     """
 
     def __init__(self, hidden_dim: int, pooling: str = "max", dropout: float = 0.1) -> None:
-        from sb3_polco.interpreter.sentence_model import FEATURE_DIM
-
         super().__init__()
         _check_pooling(pooling)
         self.pooling = pooling
@@ -91,8 +91,6 @@ class PretrainedTextEncoder(nn.Module):
         """:param ids: (B, L) wordpiece ids (:meth:`~.sentence_model.FrozenSentenceModel.wordpiece_ids`)
         :return: (B, output_dim) text vectors
         """
-        from sb3_polco.interpreter.sentence_model import shared_model
-
         features, lengths = shared_model().token_features(ids)
         out, _ = self.lstm(self.dropout(features))
         return _pool(out, lengths, self.pooling)
