@@ -13,6 +13,7 @@ import sys
 
 from sb3_polco.cli.arguments import int_at_least, positive_int, run, seed_int
 from sb3_polco.cli.interpreter_commands import register as register_interpreter_commands
+from sb3_polco.cli.summarize import register as register_summarize_command
 from sb3_polco.constraints import KINDS
 from sb3_polco.envs.registration import ENV_IDS
 from sb3_polco.interpreter.cache import PretrainedInterpreter
@@ -292,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_cmd_evaluate)
 
+    register_summarize_command(sub)
     register_interpreter_commands(sub)
     register_reproduce_commands(sub)
     register_plot_commands(sub)

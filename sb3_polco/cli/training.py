@@ -296,7 +296,7 @@ def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, pr
                            data_dir=settings.data_dir, text_source=settings.text_source, progress=progress,
                            **settings.env_kwargs)
     timings["eval_s"] = time.perf_counter() - start
-    summary = summarize(results)
+    summary = summarize(results, group_by=settings.kind.group_by)
     summary.update({"settings": asdict(settings), "timings": timings, "timesteps": model.num_timesteps})
     _write_json(out / "eval.json", summary)
     return summary

@@ -231,6 +231,7 @@ def _job(table: Table, method: Method, seed: int, options: Options) -> Job:
         "policy_kwargs": dict(method.policy_kwargs), "env_kwargs": dict(table.env_kwargs),
         "out": f"{table.name}/{method.slug}-s{seed}",
     }
-    # train() evaluates on its training env's test split, by h_C; anything else is the runner's evaluation.
+    # train()'s own evaluation (its env's test split) serves only tables grouped by h_C: run folders written before
+    # train() grouped by the kind's field hold h_C groups alone. Anything else is the runner's evaluation.
     own = eval_kind == train_kind and table.group_by == "cost_limit" and eval_env_kwargs == table.env_kwargs
     return Job(table.name, method, seed, train_kind, _plain(settings), None if own else _plain(evaluation))

@@ -50,12 +50,14 @@ def job_record(out: Path, job: Job, status: str, error: str | None = None) -> di
     }
 
 
-def _stats(values: list[float]) -> dict:
+def seed_stats(values: list[float]) -> dict:
+    """Mean, population std (ddof 0), count and the values themselves."""
     array = np.asarray(values, dtype=float)
     return {"mean": float(array.mean()), "std": float(array.std()), "n": len(values), "values": list(map(float, values))}
 
 
-def _group_order(label: str):
+def group_order(label: str):
+    """Sort key of group labels: numbers (h_C, d) in numeric order, then names (keys) alphabetically."""
     return (0, int(label), "") if label.lstrip("-").isdigit() else (1, 0, label)
 
 
@@ -67,15 +69,15 @@ def aggregate(table: Table, records: list[dict]) -> list[dict]:
         if not any(r["slug"] == method.slug for r in records):
             continue
         summaries = [r["summary"] for r in done]
-        groups = sorted({g for s in summaries for g in s.get(f"by_{table.group_by}", {})}, key=_group_order)
+        groups = sorted({g for s in summaries for g in s.get(f"by_{table.group_by}", {})}, key=group_order)
         row = {"name": method.name, "slug": method.slug, "seeds": [r["seed"] for r in done],
                "failed_seeds": [r["seed"] for r in records if r["slug"] == method.slug and r["status"] == "failed"],
                "overall": {}, "groups": {}}
         if table.show_overall and summaries:
-            row["overall"] = {m: _stats([s["overall"][m] for s in summaries]) for m in table.metrics}
+            row["overall"] = {m: seed_stats([s["overall"][m] for s in summaries]) for m in table.metrics}
         for group in groups:
             per_seed = [s[f"by_{table.group_by}"][group] for s in summaries if group in s[f"by_{table.group_by}"]]
-            row["groups"][group] = {m: _stats([g[m] for g in per_seed]) for m in table.metrics}
+            row["groups"][group] = {m: seed_stats([g[m] for g in per_seed]) for m in table.metrics}
         steps = [r["timesteps"] for r in done if r.get("timesteps")]
         row["timesteps"] = float(np.mean(steps)) if steps else None
         row["wall_s"] = float(np.mean([r["wall_s"] for r in done])) if done else None
@@ -114,7 +116,7 @@ def _where(table: Table) -> str:
 def format_markdown(table: Table, results: dict) -> str:
     """The markdown of ``results`` (the dict written to results.json)."""
     rows = results["methods"]
-    groups = sorted({g for row in rows for g in row["groups"]}, key=_group_order)
+    groups = sorted({g for row in rows for g in row["groups"]}, key=group_order)
     header = ["method", "seeds"]
     if table.show_overall:
         header += [HEADERS[m] for m in table.metrics]
