@@ -111,7 +111,8 @@ def _group_value(result: EpisodeResult, group_by: str):
 
 
 def summarize(results: list[EpisodeResult], alpha: float = 1.0, group_by: str = "cost_limit") -> dict:
-    """Overall metrics and the same per group (``"cost_limit"`` = per h_C, ``"distance"`` = per d, or ``"key"``)."""
+    """Overall metrics and the same per group (``"cost_limit"`` = per h_C, ``"distance"`` = per d, ``"key"``, or
+    ``"mission"``: per constraint text)."""
     groups = defaultdict(list)
     for result in results:
         groups[_group_value(result, group_by)].append(result)

@@ -120,3 +120,13 @@ def test_train_says_what_happens_per_update_and_stage1_accuracy(tmp_path, capsys
     assert "32 steps (50%)" in lines[0] and "steps/s" in lines[0]
     assert main([*args, "--out", str(tmp_path / "b"), "-q"]) == 0
     assert not [line for line in capsys.readouterr().err.splitlines() if line.startswith(("update ", "Stage 1"))]
+
+
+def test_evaluate_per_text(capsys):
+    """--group-by mission: one group per constraint text, the groups' episodes adding up to all of them."""
+    assert main(["evaluate", "--env", "HazardWorld-Sequential-v0", "--agent", "random", "--episodes", "12",
+                 "--n-envs", "4", "--text-source", "synthetic", "--group-by", "mission", "--json"]) == 0
+    output = json.loads(capsys.readouterr().out)
+    groups = output["summary"]["by_mission"]
+    assert len(groups) > 1 and all(" " in text for text in groups)  # sentences, not keys
+    assert sum(g["n_episodes"] for g in groups.values()) == 12

@@ -287,8 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=positive_int, default=5000)
     evaluate.add_argument("--n-envs", type=positive_int, default=32, help="episodes played in parallel")
     evaluate.add_argument("--deterministic", action="store_true", help="greedy actions instead of samples")
-    evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key"),
-                          help="breakdown (default: h_C, d for relational, key for sequential)")
+    evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key", "mission"),
+                          help="breakdown (default: h_C, d for relational, key for sequential; mission: per text)")
     evaluate.add_argument("--episodes-out", action="store_true", help="with --json: list every episode")
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_cmd_evaluate)
