@@ -58,7 +58,6 @@ def test_a_train_run_folder_is_grouped_by_its_kind(tmp_path, capsys):
 
 def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
     sequential = _evaluate(capsys, tmp_path, 0)
-    budgetary = _evaluate(capsys, tmp_path, 0, env="HazardWorld-Budgetary-v0")
     (tmp_path / "empty").mkdir()
     (tmp_path / "notes.txt").write_text("not json")
     (tmp_path / "other.json").write_text('{"a": 1}')
@@ -68,7 +67,13 @@ def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
         assert main(["summarize", path]) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1
-    assert main(["summarize", sequential, budgetary]) == 2
-    assert "grouped differently" in capsys.readouterr().err
     assert main(["summarize", sequential, sequential]) == 2
     assert "given twice" in capsys.readouterr().err
+
+
+def test_runs_grouped_differently_are_averaged_overall_only(tmp_path, capsys):
+    sequential = _evaluate(capsys, tmp_path, 0)
+    budgetary = _evaluate(capsys, tmp_path, 0, env="HazardWorld-Budgetary-v0")
+    assert main(["summarize", sequential, budgetary]) == 0
+    table = capsys.readouterr().out
+    assert "grouped differently" in table and "mean ± std (2 runs)" in table and "Δ_C per run" not in table

@@ -52,16 +52,17 @@ def group_field(summary: dict) -> str | None:
 def aggregate(summaries: dict[str, dict]) -> dict:
     """Mean ± std over the runs of ``summaries`` (name -> summary), overall and per group.
 
-    Every run must be grouped alike (by h_C, d or key); a group only some runs have is averaged over those.
+    A group only some runs have is averaged over those. Runs grouped differently (e.g. by h_C and by key) are
+    averaged overall only; ``result["mixed_groups"]`` then names each run's grouping.
     """
     fields = {name: group_field(summary) for name, summary in summaries.items()}
-    if len(set(fields.values())) > 1:
-        raise ValueError("the runs are grouped differently: " + ", ".join(f"{n} {f}" for n, f in fields.items()))
-    field = next(iter(fields.values()))
+    field = next(iter(fields.values())) if len(set(fields.values())) == 1 else None
     overall = {m: seed_stats([s["overall"][m] for s in summaries.values()]) for m in OVERALL}
     oracles = [s["overall"]["oracle_J_R"] for s in summaries.values() if "oracle_J_R" in s["overall"]]
     result = {"runs": list(summaries), "overall": overall, "group_by": field.removeprefix("by_") if field else None,
               "groups": {}}
+    if len(set(fields.values())) > 1:
+        result["mixed_groups"] = fields
     if len(oracles) == len(summaries):
         result["oracle_J_R"] = seed_stats(oracles)
         result["J_R_over_oracle"] = overall["J_R"]["mean"] / result["oracle_J_R"]["mean"]
@@ -99,6 +100,9 @@ def format_markdown(summaries: dict[str, dict], result: dict, sort_groups: bool 
                  + " | ".join(_mean_std(m, result["overall"][m]) for m in OVERALL) + " |")
     if "oracle_J_R" in result:
         lines += ["", f"J_R / oracle: {result['J_R_over_oracle']:.2f} (oracle J_R {result['oracle_J_R']['mean']:.2f})"]
+    if "mixed_groups" in result:
+        lines += ["", "No per-group table: the runs are grouped differently ("
+                  + ", ".join(f"{name}: {field}" for name, field in result["mixed_groups"].items()) + ")."]
     if result["groups"]:
         field = f"by_{result['group_by']}"
         labels = list(result["groups"])
