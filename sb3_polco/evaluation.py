@@ -167,7 +167,9 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     """Play ``n_episodes`` with an SB3 model on a batched :class:`~sb3_polco.envs.HazardWorldVecEnv`.
 
     Env ``i`` of the batch is seeded ``seed + i``; each plays ``ceil(n_episodes / n_envs)`` episodes and the
-    results are taken in (round, env) order, so the episodes depend only on ``seed`` and ``n_envs``. A
+    results are taken in (round, env) order, and a model's sampled actions come from torch's generator seeded
+    with ``seed`` (its state restored afterwards), so the results depend only on ``seed`` and ``n_envs``: ``polco
+    evaluate --seed 10000+S`` replays the ``eval.json`` of ``polco train --seed S``. A
     :class:`~sb3_polco.policies.PolcoPolicy` gets its :class:`~sb3_polco.policies.PolcoVecEnv`; the oracle
     solves every episode from its first state.
 
@@ -180,7 +182,8 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     :param with_oracle: also solve every episode exactly
     :param env_kwargs: ``split``, ``data_dir``, ``text_source``, ``keys``, ...
     """
-    from sb3_polco.envs.inspection import SlotView
+    import torch
+
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
 
     n_envs = max(1, min(n_envs, n_episodes))
@@ -194,6 +197,16 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     policy = getattr(model, "policy", None)
     wrap = getattr(type(policy), "wrap_algorithm_env", None)  # PolcoPolicy steps through its PolcoVecEnv
     env = wrap(raw, policy) if wrap is not None else raw
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return _play(model, env, raw, n_envs, rounds, deterministic, with_oracle, progress)[:n_episodes]
+
+
+def _play(model, env, raw, n_envs: int, rounds: int, deterministic: bool, with_oracle: bool,
+          progress: bool) -> list[EpisodeResult]:
+    """``rounds`` episodes per env of ``env`` (``raw`` its HazardWorldVecEnv), in (round, env) order."""
+    from sb3_polco.envs.inspection import SlotView
+
     obs = env.reset()
 
     def ceiling(i: int) -> float | None:
@@ -219,4 +232,4 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
             # Solve the new episode only if it will be counted (envs past their quota keep playing).
             ceilings[i] = ceiling(i) if len(finished[i]) < rounds else None
     bar.close()
-    return [finished[i][k] for k in range(rounds) for i in range(n_envs)][:n_episodes]
+    return [finished[i][k] for k in range(rounds) for i in range(n_envs)]

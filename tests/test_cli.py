@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+import torch
 
 from sb3_polco.cli.bench import bench_env, format_table
 from sb3_polco.cli.main import main
@@ -88,8 +89,13 @@ def test_train_end_to_end_tiny(tmp_path, capsys):
     assert list((out / "tb" / "dashboard").glob("events*"))  # the custom-scalars layout, from the start
     assert main(args) == 2  # an existing model is never overwritten
     assert "exists" in capsys.readouterr().err
-    assert main(["evaluate", "--model", str(out / "model.zip"), "--episodes", "2", "--text-source", "synthetic",
-                 "--json"]) == 0
+    # polco evaluate --seed 10000 replays train()'s own evaluation, whatever torch's global generator holds
+    evaluate = ["evaluate", "--model", str(out / "model.zip"), "--episodes", "4", "--seed", "10000", "--text-source",
+                "synthetic", "--json"]
+    for _ in range(2):
+        torch.rand(5)
+        assert main(evaluate) == 0
+        assert json.loads(capsys.readouterr().out)["summary"] == {k: summary[k] for k in ("overall", "by_cost_limit")}
 
 
 def test_train_with_bad_data_writes_nothing(tmp_path, capsys):

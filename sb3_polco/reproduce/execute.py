@@ -101,12 +101,9 @@ def _run_job(job: Job) -> None:
 
 
 def _evaluate(agent, evaluation: dict) -> tuple[dict, float]:
-    import torch
-
     from sb3_polco.evaluation import evaluate_vec, summarize
 
     start = time.perf_counter()
-    torch.manual_seed(evaluation["seed"])  # a trained policy samples its actions
     results = evaluate_vec(agent, evaluation["kind"], evaluation["episodes"], seed=evaluation["seed"],
                            split=evaluation["split"], data_dir=evaluation["data_dir"],
                            text_source=evaluation["text_source"], **evaluation["env_kwargs"])
