@@ -82,7 +82,10 @@ def test_ctrl_c_is_one_line_and_leaves_no_half_written_file(tmp_path):
     process = subprocess.Popen(
         [sys.executable, "-m", "sb3_polco", "train", "--ground-truth", "--timesteps", "10000000", "--n-envs", "4",
          "--text-source", "synthetic", "--out", str(out), "--hyperparams", "n_steps:64", "batch_size:256"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.getcwd()},
+        # A suite started in the background of a non-interactive shell inherits SIGINT ignored, and Python then
+        # keeps it ignored: give the child the default disposition, as a terminal's Ctrl-C finds it.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not any((out / "tb").glob("**/events*")) and time.monotonic() < deadline:  # training has begun
         time.sleep(0.2)
