@@ -10,13 +10,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from sb3_polco.reproduce.execute import EVAL_FILE
 from sb3_polco.reproduce.report import group_order, seed_stats
 
 #: metrics over all episodes, in table order
 OVERALL = ("J_R", "delta_C", "delta_RC", "violation_rate", "ep_len")
 #: metrics per group
 PER_GROUP = ("J_R", "delta_C", "violation_rate")
-EVAL_FILE = "eval.json"
 
 
 def load_evaluation(path: str | Path) -> dict:
