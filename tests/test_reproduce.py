@@ -12,10 +12,13 @@ import sys
 import pytest
 
 from sb3_polco.cli.training import TrainSettings
+from sb3_polco.interpreter.sentence_model import PACKAGE, installed_version
 from sb3_polco.reproduce import JobsFailed, Options, get_table, run
 from sb3_polco.reproduce.commands import main
 from sb3_polco.reproduce.jobs import expand
 from sb3_polco.reproduce.transport import pack, unpack
+
+needs_lm = pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
 
 TINY = dict(timesteps=32, n_envs=4, eval_episodes=8, text_source="synthetic", algo_kwargs={"n_steps": 8, "batch_size": 32},
             pretrain_trajectories=4, pretrain_epochs=1, pretrain_rollout_length=20)
@@ -308,6 +311,36 @@ def test_a_cached_interpreter_from_other_settings_is_refused(tiny_run, tmp_path,
     with pytest.raises(ValueError, match=message):
         run("table2a", options, out=out, log=None)
     assert mtimes(out) == before  # refused before anything is written
+
+
+def test_an_unknown_text_encoder_is_named(tmp_path):
+    with pytest.raises(ValueError, match="pretrain_text_encoder='bert'; expected one of default, minilm"):
+        run("table2a", tiny(pretrain_text_encoder="bert"), out=tmp_path, log=None)
+    assert not any(tmp_path.iterdir())
+
+
+@needs_lm
+def test_the_minilm_text_encoder_pretrains_its_own_interpreters(tiny_run, tmp_path):
+    # for a new run, a cached default-encoder interpreter is not the one asked for: refused, nothing written
+    out = _copy(tiny_run, tmp_path)
+    before = mtimes(out)
+    with pytest.raises(ValueError, match=r"pre-trained with config=.*'text_encoder': 'default'.*but this invocation "
+                                         r"asks for config=.*'text_encoder': 'minilm'"):
+        run("table2a", tiny(methods=["pn-trpo"], seeds=[2], pretrain_text_encoder="minilm"), out=out, log=None)
+    assert mtimes(out) == before
+    # another OUT: Stage 1 with the sentence model, the runs trained on it, the report says which encoder
+    fresh = tmp_path / "minilm"
+    run("table2a", tiny(methods=["pn-trpo"], seeds=[0], pretrain_text_encoder="minilm"), out=fresh, log=None)
+    import torch
+
+    payload = torch.load(fresh / "interpreters" / "budgetary.pt", weights_only=True)
+    assert payload["config"]["text_encoder"] == "minilm"
+    assert "text encoder minilm" in (fresh / "table2a" / "results.md").read_text()
+    assert "text encoder" not in (tiny_run[0] / "table2a" / "results.md").read_text()
+    # and a second invocation takes the cached file as matching
+    results = run("table2a", tiny(methods=["pn-trpo"], seeds=[0], pretrain_text_encoder="minilm"), out=fresh,
+                  log=None)
+    assert results["counts"] == {"ran": 0, "evaluated": 0, "read back": 1, "failed": 0}
 
 
 def test_worker_processes_give_the_same_results(tiny_run, tmp_path):

@@ -75,7 +75,7 @@ def _pretrain(task: Pretraining) -> None:
 
     if Path(task.path).exists():
         return
-    model, report = pretrain(PretrainSettings(**task.settings, threads=task.threads), data_dir=task.data_dir,
+    model, report = pretrain(PretrainSettings.from_dict({**task.settings, "threads": task.threads}), data_dir=task.data_dir,
                              text_source=task.text_source, progress=False, log=None)
     report["machine"] = machine_info()
     save_interpreter(model, task.path, info=report)

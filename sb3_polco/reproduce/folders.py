@@ -122,7 +122,7 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
     path = out / pretraining.path
     info = read_payload(path).get("info", {})
     recorded = info.get("settings", {})
-    requested = PretrainSettings(**pretraining.settings).resolved().to_dict()
+    requested = PretrainSettings.from_dict(pretraining.settings).resolved().to_dict()
     for key, value in requested.items():
         if key == "threads":
             continue

@@ -55,6 +55,8 @@ class Options:
     :param pretrain_trajectories: Stage-1 random trajectories per kind (paper: 5,000)
     :param pretrain_epochs: Stage-1 epochs (``None``: the kind's default)
     :param pretrain_rollout_length: Stage-1 trajectory length (paper: 200)
+    :param pretrain_text_encoder: the interpreters' text encoder: "default" (an embedding learnt on the train
+        texts) or "minilm" (the frozen pre-trained sentence model of the ``lm`` extra)
     """
 
     seeds: Sequence[int] = (0, 1, 2)
@@ -68,6 +70,7 @@ class Options:
     pretrain_trajectories: int = 5000
     pretrain_epochs: int | None = None
     pretrain_rollout_length: int = 200
+    pretrain_text_encoder: str = "default"
 
     def check(self, table: Table) -> None:
         """Raise ``ValueError`` naming the first bad option; resolves ``data_dir`` to an absolute path."""
@@ -80,6 +83,15 @@ class Options:
                 raise ValueError(f"{name}={value!r}; expected a positive integer")
         if self.pretrain_trajectories < 2:
             raise ValueError(f"pretrain_trajectories={self.pretrain_trajectories}; Stage 1 needs at least 2")
+        from sb3_polco.interpreter.text_encoder import TEXT_ENCODERS
+
+        if self.pretrain_text_encoder not in TEXT_ENCODERS:
+            raise ValueError(f"pretrain_text_encoder={self.pretrain_text_encoder!r}; expected one of "
+                             f"{', '.join(TEXT_ENCODERS)}")
+        if self.pretrain_text_encoder == "minilm":
+            from sb3_polco.interpreter.sentence_model import reference
+
+            reference()  # the lm extra is installed: said now, not after the first Stage 1 fails
         if self.text_source not in TEXT_SOURCES:
             raise ValueError(f"text_source={self.text_source!r}; expected one of {', '.join(TEXT_SOURCES)}")
         if not isinstance(self.algo_kwargs, dict):
@@ -196,11 +208,19 @@ def expand(table: Table, options: Options) -> tuple[list[Pretraining], list[Job]
     pretrainings = [
         Pretraining(kind, {"kind": kind, "trajectories": options.pretrain_trajectories,
                            "epochs": options.pretrain_epochs, "rollout_length": options.pretrain_rollout_length,
-                           "seed": 0},
+                           "seed": 0, "config": _interpreter_config(kind, options.pretrain_text_encoder)},
                     options.data_dir, options.text_source)
         for kind in kinds
     ]
     return pretrainings, jobs
+
+
+def _interpreter_config(kind: str, text_encoder: str) -> dict | None:
+    """Stage 1's model sizes as ``PretrainSettings.to_dict`` writes them: ``None`` (the kind's default) for the
+    default text encoder, as ``polco train`` and ``polco pretrain`` do, else the kind's sizes with that encoder."""
+    from sb3_polco.interpreter.model import default_config
+
+    return None if text_encoder == "default" else default_config(kind, text_encoder).to_dict()
 
 
 def _job(table: Table, method: Method, seed: int, options: Options) -> Job:

@@ -148,8 +148,10 @@ def format_markdown(table: Table, results: dict) -> str:
     for kind, info in results["interpreters"].items():
         v = info.get("validation") or {}
         val = f"; validation acc {v['acc']:.3f}, auc {v['auc']:.3f}, mse {v['mse']:.3f}" if v else ""
-        text.append(f"Stage 1 ({kind}): {info['path']}, {info['settings'].get('trajectories')} trajectories, "
-                    f"pre-trained in {_duration(info.get('total_time_s'))}{val}.")
+        encoder = (info["settings"].get("config") or {}).get("text_encoder", "default")
+        encoder = "" if encoder == "default" else f", text encoder {encoder}"
+        text.append(f"Stage 1 ({kind}): {info['path']}, {info['settings'].get('trajectories')} trajectories"
+                    f"{encoder}, pre-trained in {_duration(info.get('total_time_s'))}{val}.")
     text += [
         f"Machine: {driver['platform']}, {driver['processor']}, {driver['cpu_count']} CPUs (os.cpu_count()) on "
         f"{driver['host']}; backend: {results['backend']}; jobs ran on: {', '.join(hosts) or '—'}.",
