@@ -15,6 +15,15 @@ def data_dir() -> Path:
     return DATA_DIR
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_kept_by_pytest(tmp_path_factory):
+    """SB3 gives every ``learn()`` without a log folder a new ``$TMPDIR/SB3-<time>`` folder (``SB3_LOGDIR`` else);
+    the suite's hundreds of them go into pytest's own temporary folder, which pytest prunes."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+        yield
+
+
 @pytest.fixture(autouse=True)
 def _no_data_dir_from_shell(monkeypatch):
     """Tests say which texts they use; a POLCO_DATA_DIR in the shell must not change them."""
