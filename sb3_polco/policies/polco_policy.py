@@ -13,6 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -21,6 +22,7 @@ from sb3_polco.algos.common.policies import CostMultiInputActorCriticPolicy
 from sb3_polco.interpreter import cache
 from sb3_polco.interpreter.io import load_interpreter
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
+from sb3_polco.policies.action_mask import allowed_actions
 from sb3_polco.policies.extractors import ConstraintFusionExtractor, PolcoFeaturesExtractor
 from sb3_polco.policies.polco_vec_env import MASK_KEY, InterpreterTracker, wrap_for_polco
 from sb3_polco.text import Vocabulary
@@ -86,6 +88,8 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
     :param use_budget_mask: ablation switch for the M̂_B input
     :param use_threshold_embedding: ablation switch for the ĥ_C embedding
     :param extractor_kwargs: other :class:`PolcoFeaturesExtractor` sizes
+    :param mask_noop_actions: give the actions that cannot change the state (a forward move into a wall or an
+        object, a pick-up with nothing in front) probability 0 (:mod:`~sb3_polco.policies.action_mask`)
     :param kwargs: the usual ``ActorCriticPolicy`` arguments (``net_arch``, ``activation_fn``, ...)
     """
 
@@ -100,6 +104,7 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         use_budget_mask: bool = True,
         use_threshold_embedding: bool = True,
         extractor_kwargs: dict[str, Any] | None = None,
+        mask_noop_actions: bool = False,
         **kwargs: Any,
     ):
         # Models saved by older versions record the interpreter's (always true) freezing.
@@ -110,10 +115,10 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         if not ground_truth and interpreter is None:
             raise ValueError("PolcoPolicy: pass interpreter=<file from `polco pretrain`> or ground_truth=True")
         module = resolve_interpreter(interpreter)
-        self.ground_truth = ground_truth
+        self.ground_truth, self.mask_noop_actions = ground_truth, mask_noop_actions
         self.polco_options = dict(interpreter=interpreter_spec(module), ground_truth=ground_truth, use_mask=use_mask,
                                   use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
-                                  extractor_kwargs=extractor_kwargs)
+                                  extractor_kwargs=extractor_kwargs, mask_noop_actions=mask_noop_actions)
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
         kwargs.setdefault("share_features_extractor", False)  # see the class docstring
         kwargs["features_extractor_class"] = PolcoFeaturesExtractor
@@ -177,6 +182,9 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         data.pop("features_extractor_kwargs")
         return {**data, **self.polco_options}
 
+    def action_mask(self, obs) -> th.Tensor | None:
+        return allowed_actions(obs["image"], self.action_space.n) if self.mask_noop_actions else None
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """SB3's ``predict``. Observations from :class:`PolcoVecEnv` are used as they are; plain Hazard World
         observations are first run through the interpreter, whose running state is returned as ``state``
@@ -210,20 +218,24 @@ class ConstraintFusionPolicy(CostMultiInputActorCriticPolicy):
     :param action_space: action space
     :param lr_schedule: learning rate schedule
     :param extractor_kwargs: :class:`~sb3_polco.policies.extractors.ConstraintFusionExtractor` sizes
+    :param mask_noop_actions: as :class:`PolcoPolicy`'s
     :param kwargs: the usual ``ActorCriticPolicy`` arguments
     """
 
     def __init__(self, observation_space: gym.spaces.Dict, action_space: gym.spaces.Space, lr_schedule: Schedule,
-                 extractor_kwargs: dict[str, Any] | None = None, **kwargs: Any):
+                 extractor_kwargs: dict[str, Any] | None = None, mask_noop_actions: bool = False, **kwargs: Any):
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
         kwargs.setdefault("share_features_extractor", False)  # as PolcoPolicy (see its docstring)
         kwargs["features_extractor_class"] = ConstraintFusionExtractor
         kwargs["features_extractor_kwargs"] = dict(extractor_kwargs or {})
-        self.extractor_kwargs = extractor_kwargs
+        self.extractor_kwargs, self.mask_noop_actions = extractor_kwargs, mask_noop_actions
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.pop("features_extractor_class")
         data.pop("features_extractor_kwargs")
-        return {**data, "extractor_kwargs": self.extractor_kwargs}
+        return {**data, "extractor_kwargs": self.extractor_kwargs, "mask_noop_actions": self.mask_noop_actions}
+
+    def action_mask(self, obs) -> th.Tensor | None:
+        return allowed_actions(obs["image"], self.action_space.n) if self.mask_noop_actions else None

@@ -18,11 +18,16 @@ import importlib
 from functools import partial
 
 import torch as th
+from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, BasePolicy, MultiInputActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_polco.entry_points import POLICY_ENTRY_POINTS
+
+#: the logit of an action a policy's :meth:`~CostValueMixin.action_mask` rules out (sb3-contrib's
+#: ``MaskableCategorical`` uses the same): probability 0, and a finite log-probability for the Fisher product
+MASKED_LOGIT = -1e8
 
 
 class CostValueMixin:
@@ -75,6 +80,43 @@ class CostValueMixin:
         latent_vf = self._latent_vf(obs)
         return self.value_net(latent_vf), self.cost_value_net(latent_vf)
 
+    def action_mask(self, obs: PyTorchObs) -> th.Tensor | None:
+        """
+        The actions the policy may take in each state, or ``None`` for all of them (the default). A subclass that
+        returns a mask gets it applied in every path to the action distribution (rollouts, updates, ``predict``).
+
+        :param obs: observation (tensor or dict of tensors)
+        :return: ``(batch, n_actions)`` bool, or ``None``
+        """
+        return None
+
+    def _masked(self, distribution: Distribution, obs: PyTorchObs) -> Distribution:
+        allowed = self.action_mask(obs)
+        if allowed is None:
+            return distribution
+        logits = distribution.distribution.logits.masked_fill(~allowed, MASKED_LOGIT)  # type: ignore[attr-defined]
+        return distribution.proba_distribution(action_logits=logits)  # type: ignore[call-arg]
+
+    def _latents(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        # As ActorCriticPolicy.forward: the actor's and the critic's latent features.
+        features = self.extract_features(obs)  # type: ignore[attr-defined]
+        if self.share_features_extractor:
+            return self.mlp_extractor(features)
+        pi_features, vf_features = features
+        return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
+
+    def get_distribution(self, obs: PyTorchObs) -> Distribution:
+        return self._masked(super().get_distribution(obs), obs)  # type: ignore[misc]
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        actions, values, _, log_prob = self.forward_with_costs(obs, deterministic)
+        return actions, values, log_prob
+
+    def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
+        latent_pi, latent_vf = self._latents(obs)
+        distribution = self._masked(self._get_action_dist_from_latent(latent_pi), obs)  # type: ignore[attr-defined]
+        return self.value_net(latent_vf), distribution.log_prob(actions), distribution.entropy()
+
     def forward_with_costs(
         self, obs: PyTorchObs, deterministic: bool = False
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
@@ -85,14 +127,8 @@ class CostValueMixin:
         :param deterministic: whether to sample or use deterministic actions
         :return: action, value, cost value and log probability of the action
         """
-        features = self.extract_features(obs)  # type: ignore[attr-defined]
-        if self.share_features_extractor:
-            latent_pi, latent_vf = self.mlp_extractor(features)
-        else:
-            pi_features, vf_features = features
-            latent_pi = self.mlp_extractor.forward_actor(pi_features)
-            latent_vf = self.mlp_extractor.forward_critic(vf_features)
-        distribution = self._get_action_dist_from_latent(latent_pi)  # type: ignore[attr-defined]
+        latent_pi, latent_vf = self._latents(obs)
+        distribution = self._masked(self._get_action_dist_from_latent(latent_pi), obs)  # type: ignore[attr-defined]
         actions = distribution.get_actions(deterministic=deterministic)
         log_prob = distribution.log_prob(actions)
         actions = actions.reshape((-1, *self.action_space.shape))  # type: ignore[attr-defined]
