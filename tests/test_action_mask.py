@@ -104,3 +104,33 @@ def test_sb3_ppo_samples_only_allowed_actions():
     with torch.no_grad():
         actions, _, _ = m.policy(tensor)
     assert allowed_actions(tensor["image"])[torch.arange(len(actions)), actions].all()
+
+
+def _without_model_format(path, out):
+    """A copy of a model zip as versions before the mask saved it: no ``model_format`` in its data."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path) as source, zipfile.ZipFile(out, "w") as copy:
+        for item in source.infolist():
+            content = source.read(item.filename)
+            if item.filename == "data":
+                data = json.loads(content)
+                del data["model_format"]
+                content = json.dumps(data).encode()
+            copy.writestr(item, content)
+
+
+def test_the_mask_is_the_default_and_older_models_load_as_they_were_trained(tmp_path):
+    m = PCPO("PolcoPolicy", HazardWorldVecEnv("sequential", 4, seed=0), policy_kwargs=dict(ground_truth=True), **TINY)
+    assert m.policy.mask_noop_actions is True and "mask_noop_actions" not in m.policy_kwargs
+    m.save(tmp_path / "new.zip")
+    assert PCPO.load(tmp_path / "new.zip").policy.mask_noop_actions is True
+    _without_model_format(tmp_path / "new.zip", tmp_path / "older.zip")
+    older = PCPO.load(tmp_path / "older.zip")
+    assert older.policy.mask_noop_actions is False
+    tensor, _ = older.policy.obs_to_tensor(older.env.reset() if older.env else m.env.reset())
+    with torch.no_grad():
+        assert (older.policy.get_distribution(tensor).distribution.probs > 0).all()
+    older.save(tmp_path / "older-again.zip")  # saved again, it keeps acting unmasked
+    assert PCPO.load(tmp_path / "older-again.zip").policy.mask_noop_actions is False

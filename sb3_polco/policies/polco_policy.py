@@ -89,7 +89,8 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
     :param use_threshold_embedding: ablation switch for the ĥ_C embedding
     :param extractor_kwargs: other :class:`PolcoFeaturesExtractor` sizes
     :param mask_noop_actions: give the actions that cannot change the state (a forward move into a wall or an
-        object, a pick-up with nothing in front) probability 0 (:mod:`~sb3_polco.policies.action_mask`)
+        object, a pick-up with nothing in front) probability 0 (:mod:`~sb3_polco.policies.action_mask`; the
+        paper's policy: ``False``)
     :param kwargs: the usual ``ActorCriticPolicy`` arguments (``net_arch``, ``activation_fn``, ...)
     """
 
@@ -104,7 +105,7 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         use_budget_mask: bool = True,
         use_threshold_embedding: bool = True,
         extractor_kwargs: dict[str, Any] | None = None,
-        mask_noop_actions: bool = False,
+        mask_noop_actions: bool = True,
         **kwargs: Any,
     ):
         # Models saved by older versions record the interpreter's (always true) freezing.
@@ -223,7 +224,7 @@ class ConstraintFusionPolicy(CostMultiInputActorCriticPolicy):
     """
 
     def __init__(self, observation_space: gym.spaces.Dict, action_space: gym.spaces.Space, lr_schedule: Schedule,
-                 extractor_kwargs: dict[str, Any] | None = None, mask_noop_actions: bool = False, **kwargs: Any):
+                 extractor_kwargs: dict[str, Any] | None = None, mask_noop_actions: bool = True, **kwargs: Any):
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
         kwargs.setdefault("share_features_extractor", False)  # as PolcoPolicy (see its docstring)
         kwargs["features_extractor_class"] = ConstraintFusionExtractor

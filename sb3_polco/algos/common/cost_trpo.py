@@ -116,6 +116,26 @@ def _merged_signature(cls: type) -> inspect.Signature | None:
     return own.replace(parameters=ordered)
 
 
+#: version of what a saved model means, kept in its data: 2 since the no-op action mask became the default of the
+#: Hazard World policies
+MODEL_FORMAT = 2
+#: the policy arguments whose default changed, with the value models saved before (format 1) were trained with
+_FORMAT_1_POLICY_DEFAULTS = {"mask_noop_actions": False}
+
+
+def _restore_older_policy_defaults(model, saved_format: int) -> None:
+    """A model saved before a policy default changed acts as it was trained: the old value is set on the loaded
+    policy (and put in ``policy_kwargs``, so the model keeps it when saved again)."""
+    if saved_format >= MODEL_FORMAT:
+        return
+    for name, value in _FORMAT_1_POLICY_DEFAULTS.items():
+        if hasattr(model.policy, name) and name not in model.policy_kwargs:
+            setattr(model.policy, name, value)
+            model.policy_kwargs = {**model.policy_kwargs, name: value}
+            getattr(model.policy, "polco_options", {}).update({name: value})
+    model.model_format = MODEL_FORMAT
+
+
 class CostTRPO(TRPO):
     """
     sb3-contrib's TRPO with costs, and the base of :class:`~sb3_polco.PCPO`, :class:`~sb3_polco.TRPO` and
@@ -239,6 +259,7 @@ class CostTRPO(TRPO):
         self.estimated_cost_limit_info_key = estimated_cost_limit_info_key
         # Saved with the model, so `load` can tell a PCPO zip from a TRPO or FPO one (they share attributes).
         self.algorithm_name = type(self).__name__
+        self.model_format = MODEL_FORMAT  # saved too: `load` rebuilds older models as they were trained
         if _init_setup_model:
             self._setup_model()
 
@@ -301,8 +322,9 @@ class CostTRPO(TRPO):
         :raises UnsafeModelError: the file asks to run something while being opened
         :raises ValueError: not a model of this algorithm, or a damaged file (the message names it)
         """
-        from sb3_polco.algos.common.safe_load import decode_serialized_entries
+        from sb3_polco.algos.common.safe_load import decode_serialized_entries, read_data_json
 
+        saved_format = read_data_json(path).get("model_format", 1)
         if env is not None:
             env = cls._wrap_env(env, verbose=0)
             kwargs["n_envs"] = env.num_envs  # sizes the rollout buffer, as SB3's load does for its env
@@ -320,6 +342,7 @@ class CostTRPO(TRPO):
         saved = getattr(model, "algorithm_name", cls.__name__)  # models saved before the name was kept lack it
         if saved != cls.__name__:
             raise ValueError(f"{path} holds a {saved} model, not {cls.__name__}: load it with {saved}.load")
+        _restore_older_policy_defaults(model, saved_format)
         if env is not None:
             model.set_env(env, force_reset=force_reset)
         return model
