@@ -375,13 +375,11 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
 
 
 def _stage1_settings(settings: TrainSettings):
-    from sb3_polco.interpreter.model import default_config
+    from sb3_polco.interpreter.model import stage1_config
     from sb3_polco.interpreter.stage1 import PretrainSettings
 
-    encoder = settings.pretrain_text_encoder
-    config = None if encoder == "default" else default_config(settings.kind, encoder)
     return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed,
-                            config=config)
+                            config=stage1_config(settings.kind, settings.pretrain_text_encoder))
 
 
 def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:

@@ -113,7 +113,7 @@ def pretrained_interpreter(
     :param text_encoder: "default", or "minilm" (the pre-trained sentence model; the ``lm`` extra)
     """
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.model import default_config
+    from sb3_polco.interpreter.model import stage1_config
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
     from sb3_polco.text import make_text_source
 
@@ -126,7 +126,7 @@ def pretrained_interpreter(
         return path
     log(f"pre-training the {kind} interpreter on {trajectories} random trajectories (once; cached as {path})")
     settings = PretrainSettings(kind=kind, trajectories=trajectories, seed=0,
-                                config=None if text_encoder == "default" else default_config(kind, text_encoder))
+                                config=stage1_config(kind, text_encoder))
     model, report = pretrain(settings, source=source, progress=progress, log=log)
     save_interpreter(model, path, info=report)
     return path

@@ -179,6 +179,13 @@ def default_config(kind: str, text_encoder: str = "default") -> InterpreterConfi
     return InterpreterConfig(kind, text_encoder=text_encoder)
 
 
+def stage1_config(kind: str, text_encoder: str = "default") -> InterpreterConfig | None:
+    """The ``config`` a Stage 1 with ``text_encoder`` is given: ``None`` (the kind's sizes, resolved by
+    :meth:`~sb3_polco.interpreter.stage1.PretrainSettings.resolved`) for the default encoder, so its settings read as
+    they did before the choice existed, else :func:`default_config` with that encoder."""
+    return None if text_encoder == "default" else default_config(kind, text_encoder)
+
+
 def _types(images) -> torch.Tensor:
     """Object types (.., 7, 7) of MiniGrid encodings (.., 7, 7, 3), or the types themselves."""
     images = torch.as_tensor(images)

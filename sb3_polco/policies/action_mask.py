@@ -35,3 +35,12 @@ def allowed_actions(images: th.Tensor, n_actions: int = 4) -> th.Tensor:
     allowed[:, FORWARD] = _WALKABLE[front]
     allowed[:, PICKUP] = _PICKABLE[front]
     return allowed.to(images.device)
+
+
+class NoOpMaskMixin:
+    """``action_mask`` of a Hazard World policy with a ``mask_noop_actions`` switch (put it first in the bases)."""
+
+    mask_noop_actions: bool
+
+    def action_mask(self, obs) -> th.Tensor | None:
+        return allowed_actions(obs["image"], self.action_space.n) if self.mask_noop_actions else None  # type: ignore[attr-defined]

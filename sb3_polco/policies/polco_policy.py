@@ -13,7 +13,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch as th
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -22,7 +21,7 @@ from sb3_polco.algos.common.policies import CostMultiInputActorCriticPolicy
 from sb3_polco.interpreter import cache
 from sb3_polco.interpreter.io import load_interpreter
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
-from sb3_polco.policies.action_mask import allowed_actions
+from sb3_polco.policies.action_mask import NoOpMaskMixin
 from sb3_polco.policies.extractors import ConstraintFusionExtractor, PolcoFeaturesExtractor
 from sb3_polco.policies.polco_vec_env import MASK_KEY, InterpreterTracker, wrap_for_polco
 from sb3_polco.text import Vocabulary
@@ -62,7 +61,7 @@ def _default_interpreter(model, trajectories: int, text_encoder: str = "default"
     return cache.default_interpreter_for(source, trajectories, progress=True, log=log, text_encoder=text_encoder)
 
 
-class PolcoPolicy(CostMultiInputActorCriticPolicy):
+class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
     """POLCO's policy (Yang et al. 2021, "Safe Reinforcement Learning with Natural Language Constraints", Fig. 2/7):
     the constraint interpreter's M̂_C and ĥ_C, the cost budget mask M̂_B = M̂_C·(Ĉ_tot − ĥ_C) and the view
     feed :class:`~sb3_polco.policies.extractors.PolcoFeaturesExtractor`, whose features feed the actor and
@@ -183,9 +182,6 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         data.pop("features_extractor_kwargs")
         return {**data, **self.polco_options}
 
-    def action_mask(self, obs) -> th.Tensor | None:
-        return allowed_actions(obs["image"], self.action_space.n) if self.mask_noop_actions else None
-
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """SB3's ``predict``. Observations from :class:`PolcoVecEnv` are used as they are; plain Hazard World
         observations are first run through the interpreter, whose running state is returned as ``state``
@@ -210,7 +206,7 @@ class PolcoPolicy(CostMultiInputActorCriticPolicy):
         return (batch_actions[0] if single else batch_actions), (tracker, batch_actions)
 
 
-class ConstraintFusionPolicy(CostMultiInputActorCriticPolicy):
+class ConstraintFusionPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
     """The Constraint Fusion baseline (paper §5, Fig. 9/10): text LSTM vector ⊕ CNN view vector -> MLP, with a
     cost value head; sizes chosen so its parameter count is within 10% of :class:`PolcoPolicy` with the default
     interpreter (``tests/test_policies.py``).
@@ -237,6 +233,3 @@ class ConstraintFusionPolicy(CostMultiInputActorCriticPolicy):
         data.pop("features_extractor_class")
         data.pop("features_extractor_kwargs")
         return {**data, "extractor_kwargs": self.extractor_kwargs, "mask_noop_actions": self.mask_noop_actions}
-
-    def action_mask(self, obs) -> th.Tensor | None:
-        return allowed_actions(obs["image"], self.action_space.n) if self.mask_noop_actions else None

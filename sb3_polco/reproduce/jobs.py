@@ -216,11 +216,12 @@ def expand(table: Table, options: Options) -> tuple[list[Pretraining], list[Job]
 
 
 def _interpreter_config(kind: str, text_encoder: str) -> dict | None:
-    """Stage 1's model sizes as ``PretrainSettings.to_dict`` writes them: ``None`` (the kind's default) for the
-    default text encoder, as ``polco train`` and ``polco pretrain`` do, else the kind's sizes with that encoder."""
-    from sb3_polco.interpreter.model import default_config
+    """:func:`~sb3_polco.interpreter.model.stage1_config` as ``PretrainSettings.to_dict`` writes it (plain data,
+    for the job's settings)."""
+    from sb3_polco.interpreter.model import stage1_config
 
-    return None if text_encoder == "default" else default_config(kind, text_encoder).to_dict()
+    config = stage1_config(kind, text_encoder)
+    return None if config is None else config.to_dict()
 
 
 def _job(table: Table, method: Method, seed: int, options: Options) -> Job:
