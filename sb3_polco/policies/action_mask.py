@@ -10,6 +10,8 @@ itself, so rollouts and updates mask alike. Turns are never masked, so at least 
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 import torch as th
 
@@ -18,8 +20,12 @@ from sb3_polco.interpreter.own_cell import WALKABLE_TABLE, front_types
 
 _PICKABLE_TABLE = np.zeros(MAX_OBJECT_ID + 1, dtype=bool)
 _PICKABLE_TABLE[[BALL, BOX, KEY]] = True
-_WALKABLE = th.from_numpy(WALKABLE_TABLE)
-_PICKABLE = th.from_numpy(_PICKABLE_TABLE)
+
+
+@cache
+def _lookup_tables(device: th.device) -> tuple[th.Tensor, th.Tensor]:
+    """The walkable and pick-able tables by type id, on ``device``: copied there once, not at every forward pass."""
+    return th.from_numpy(WALKABLE_TABLE).to(device), th.from_numpy(_PICKABLE_TABLE).to(device)
 
 
 def allowed_actions(images: th.Tensor, n_actions: int = 4) -> th.Tensor:
@@ -30,11 +36,12 @@ def allowed_actions(images: th.Tensor, n_actions: int = 4) -> th.Tensor:
     :return: (B, n_actions) bool: False for a forward move into a non-walkable front cell and for a pick-up with
         no object in front
     """
-    front = front_types(images).long().cpu()
-    allowed = th.ones(len(front), n_actions, dtype=th.bool)
-    allowed[:, FORWARD] = _WALKABLE[front]
-    allowed[:, PICKUP] = _PICKABLE[front]
-    return allowed.to(images.device)
+    front = front_types(images).long()
+    walkable, pickable = _lookup_tables(front.device)
+    allowed = th.ones(len(front), n_actions, dtype=th.bool, device=front.device)
+    allowed[:, FORWARD] = walkable[front]
+    allowed[:, PICKUP] = pickable[front]
+    return allowed
 
 
 class NoOpMaskMixin:
