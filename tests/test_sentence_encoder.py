@@ -208,3 +208,21 @@ def test_a_zoo_config_selects_the_text_encoder_for_polco_train(tmp_path):
     assert (kwargs["interpreter"], kwargs["pretrain_trajectories"], kwargs["pretrain_text_encoder"]) == (None, 300, "minilm")
     path.write_text(path.read_text().replace(":minilm", ""))
     assert "pretrain_text_encoder" not in load_train_kwargs(path, "HazardWorld-Budgetary-v0")
+
+
+@needs_lm
+def test_a_texts_vectors_do_not_depend_on_the_texts_encoded_with_it():
+    # Batched with a longer text (padding) and others, a text's vectors differed in the last bits, and a sampled
+    # action with them: `polco evaluate --seed` then did not replay a minilm run's own evaluation.
+    from sb3_polco.interpreter.sentence_model import shared_model
+
+    model = shared_model()
+    short = "Never walk on water."
+    others = ["Do not touch the lava more than three times, whatever else you find on the way to the key.",
+              "Stay off the grass.", "Lava is hot: touch it once at most, and never twice."]
+    model._features.clear()
+    alone, _ = model.token_features(model.wordpiece_ids([short]))
+    model._features.clear()
+    together, lengths = model.token_features(model.wordpiece_ids([*others, short]))
+    assert int(lengths[-1]) == alone.shape[1]
+    assert torch.equal(together[-1, : alone.shape[1]], alone[0])

@@ -117,13 +117,16 @@ class FrozenSentenceModel:
             if len(self._features) + len(missing) > CACHE_TEXTS:
                 for key in list(self._features)[: CACHE_TEXTS // 2]:
                     del self._features[key]
-            width = int(lengths[missing].max())
-            batch = rows[missing, :width]
             with torch.inference_mode():
-                vectors = self.model.forward({"input_ids": batch, "attention_mask": (batch != 0).long(),
-                                              "token_type_ids": torch.zeros_like(batch)})["token_embeddings"]
-            for j, i in enumerate(missing):
-                self._features[keys[i]] = vectors[j, : int(lengths[i])].clone()
+                for i in missing:
+                    # One text at a time, at its own length: batched with others (their padding, their number)
+                    # its vectors changed in the last bits, and an action sampled with them, so an evaluation
+                    # would depend on what the process had encoded before (polco evaluate would not replay the
+                    # eval.json of polco train).
+                    row = rows[i : i + 1, : int(lengths[i])]
+                    vectors = self.model.forward({"input_ids": row, "attention_mask": torch.ones_like(row),
+                                                  "token_type_ids": torch.zeros_like(row)})["token_embeddings"]
+                    self._features[keys[i]] = vectors[0].clone()
         width = int(lengths.max())
         unique = torch.zeros(len(rows), width, FEATURE_DIM)
         for i, key in enumerate(keys):
