@@ -70,7 +70,8 @@ def check_reference(recorded: dict) -> None:
 
 class FrozenSentenceModel:
     """all-MiniLM-L6-v2 in eval mode without gradients, on the CPU; its wordpiece ids and token vectors are cached
-    per text, so Stage 1 and rollouts encode each distinct text once. One per process: :func:`shared_model`.
+    per text, so Stage 1 and rollouts encode each distinct text once, alone (a text's vectors do not depend on which
+    texts came before it). One per process: :func:`shared_model`.
     """
 
     def __init__(self) -> None:
