@@ -324,14 +324,15 @@ class CostTRPO(TRPO):
         """
         from sb3_polco.algos.common.safe_load import decode_serialized_entries, read_data_json
 
-        saved_format = read_data_json(path).get("model_format", 1)
+        data = read_data_json(path)
+        saved_format = data.get("model_format", 1)
         if env is not None:
             env = cls._wrap_env(env, verbose=0)
             kwargs["n_envs"] = env.num_envs  # sizes the rollout buffer, as SB3's load does for its env
         custom_objects = dict(custom_objects or {})
         if not unsafe_pickle:
             # Every serialized entry given as a custom object: SB3 then calls cloudpickle.loads on none of them.
-            custom_objects = {**decode_serialized_entries(path, skip=set(custom_objects)), **custom_objects}
+            custom_objects = {**decode_serialized_entries(path, skip=set(custom_objects), data=data), **custom_objects}
         try:
             model = super().load(path, env=None, device=device, custom_objects=custom_objects,
                                  print_system_info=print_system_info, force_reset=force_reset, **kwargs)

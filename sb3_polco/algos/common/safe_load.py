@@ -169,18 +169,20 @@ def read_data_json(path: str | os.PathLike | io.BufferedIOBase) -> dict[str, Any
 
 
 def decode_serialized_entries(path: str | os.PathLike | io.BufferedIOBase,
-                              skip: frozenset[str] | set[str] = frozenset()) -> dict[str, Any]:
+                              skip: frozenset[str] | set[str] = frozenset(),
+                              data: dict[str, Any] | None = None) -> dict[str, Any]:
     """
     The cloudpickle entries of a model zip's ``data``, each unpickled by :class:`RestrictedUnpickler`.
 
     :param path: the model zip (path or binary file object; a file object is left at its position)
     :param skip: entries not to decode (given by the caller as ``custom_objects``)
+    :param data: the file's ``data`` entry as :func:`read_data_json` gave it, when the caller has read it already
     :return: ``{entry: object}``, to pass to SB3's ``load`` as ``custom_objects``
     :raises UnsafeModelError: an entry needs a global that is not allowed; the message names the file, the entry
         and the global
     """
     decoded = {}
-    for key, item in read_data_json(path).items():
+    for key, item in (read_data_json(path) if data is None else data).items():
         if key in skip or not (isinstance(item, dict) and ":serialized:" in item):
             continue
         try:
