@@ -147,6 +147,10 @@ def test_the_interpreter_is_not_trained():
     model.learn(128)
     assert all(torch.equal(before[k], v) for k, v in interpreter.state_dict().items())
     assert not any(p.requires_grad for p in model.policy.interpreter.parameters())
+    # SB3 leaves the policy in training mode after learn(); the interpreter's dropout stays off all the same.
+    model.policy.set_training_mode(True)
+    assert model.policy.features_extractor.cnn.training
+    assert not any(m.training for m in model.policy.interpreter.modules())
     # A model saved by an older version records freeze_interpreter=True: still accepted; False no longer is.
     PolcoPolicy(env.observation_space, env.action_space, lambda _: 1e-3, interpreter=interpreter,
                 freeze_interpreter=True)

@@ -150,7 +150,8 @@ def test_the_zoo_placeholder_names_the_text_encoder(text, expected):
 @needs_lm
 def test_train_pretrains_a_minilm_interpreter_and_the_agent_loads_without_its_file(tmp_path, capsys):
     """`polco train --pretrain-text-encoder minilm`: Stage 1, training, a saved agent, and `polco evaluate` of it in a
-    fresh process (the missions are read back from that process's env)."""
+    fresh process (the missions are read back from that process's env), which replays the run's own evaluation
+    (the interpreter's dropout stays off after learning, though SB3 leaves the policy in training mode)."""
     import json
     import subprocess
     import sys
@@ -158,7 +159,7 @@ def test_train_pretrains_a_minilm_interpreter_and_the_agent_loads_without_its_fi
     from sb3_polco.cli.main import main
 
     out = tmp_path / "run"
-    args = ["train", "--timesteps", "64", "--n-envs", "4", "--pretrain-trajectories", "8", "--eval-episodes", "4",
+    args = ["train", "--timesteps", "64", "--n-envs", "4", "--pretrain-trajectories", "8", "--eval-episodes", "6",
             "--text-source", "synthetic", "--hyperparams", "n_steps:8", "batch_size:32", "--pretrain-text-encoder",
             "minilm", "--out", str(out), "--json", "-q"]
     assert main(args) == 0
@@ -166,9 +167,12 @@ def test_train_pretrains_a_minilm_interpreter_and_the_agent_loads_without_its_fi
     assert load_interpreter(out / "interpreter.pt").config.text_encoder == "minilm"
     (out / "interpreter.pt").unlink()  # the agent holds the interpreter's weights, not the sentence model's
     done = subprocess.run([sys.executable, "-m", "sb3_polco", "evaluate", "--model", str(out / "model.zip"),
-                           "--episodes", "3", "--text-source", "synthetic", "--json"], capture_output=True, text=True)
+                           "--episodes", "6", "--seed", "10000", "--text-source", "synthetic", "--json"],
+                          capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout)["summary"]["overall"]["n_episodes"] == 3
+    replay = json.loads(done.stdout)["summary"]["overall"]
+    assert replay["n_episodes"] == 6
+    assert replay == json.loads((out / "eval.json").read_text())["overall"]
 
 
 @needs_lm

@@ -87,7 +87,7 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
             )
         self.interpreter = interpreter
         if interpreter is not None:
-            interpreter.requires_grad_(False)
+            interpreter.requires_grad_(False).eval()
         self.use_mask, self.use_budget_mask = use_mask, use_budget_mask
         self.use_threshold_embedding = use_threshold_embedding
         self.budget_clip, self.mask_threshold = budget_clip, mask_threshold
@@ -97,6 +97,20 @@ class PolcoFeaturesExtractor(BaseFeaturesExtractor):
         # (docs/POLICIES.md, "The network").
         self.dense = nn.Sequential(nn.Linear(flat, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, vector_dim))
         self.threshold_embedding = nn.Sequential(nn.Linear(1, threshold_dim), nn.ReLU()) if use_threshold_embedding else None
+
+    def train(self, mode: bool = True) -> PolcoFeaturesExtractor:
+        """Set the extractor's own layers to training mode; the frozen interpreter stays in eval mode.
+
+        SB3 sets the whole policy to training mode for an update and leaves it there after ``learn()``. A minilm
+        interpreter's dropout would then perturb the text vectors that
+        :class:`~sb3_polco.policies.polco_vec_env.PolcoVecEnv` computes next (the first episodes of the evaluation
+        ``polco train`` runs after learning) and draw from the torch generator that samples the actions, so
+        ``polco evaluate --seed`` would not replay that evaluation.
+        """
+        super().train(mode)
+        if self.interpreter is not None:
+            self.interpreter.eval()
+        return self
 
     def masks(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(M̂_C (B, 7, 7), M̂_B (B, 7, 7), ĥ_C (B,))`` as the policy sees them (after the ablation switches)."""
