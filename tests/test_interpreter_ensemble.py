@@ -133,3 +133,29 @@ def test_pretrain_ensemble_member_zero_is_the_single_model(kind):
     second = ensemble.mask_module.members[1].state_dict()
     assert any(not torch.equal(x, second[k]) for k, x in single.mask_module.state_dict().items())
     assert set(report["validation"]) >= {"acc", "auc", "mse"}
+
+
+def test_polco_train_pretrains_an_ensemble_in_the_run_folder(tmp_path, capsys):
+    """`polco train --pretrain-members 2`: Stage 1 makes a 2-member ensemble (seeds S, S + 1) in OUT/interpreter.pt,
+    the agent hosts it, and run.json records the setting."""
+    import json
+
+    from sb3_polco.cli.main import main
+    from sb3_polco.interpreter.io import load_interpreter
+
+    out = tmp_path / "run"
+    args = ["train", "--timesteps", "32", "--n-envs", "2", "--pretrain-trajectories", "8", "--eval-episodes", "2",
+            "--text-source", "synthetic", "--hyperparams", "n_steps:16", "batch_size:32", "--seed", "3",
+            "--pretrain-members", "2", "--out", str(out), "--json", "-q"]
+    assert main(args) == 0
+    capsys.readouterr()
+    interpreter = load_interpreter(out / "interpreter.pt")
+    assert interpreter.config.members == 2
+    assert json.loads((out / "run.json").read_text())["pretrain_members"] == 2
+    from sb3_polco import PCPO
+
+    assert PCPO.load(out / "model.zip").policy.interpreter.config.members == 2
+    with pytest.raises(SystemExit):
+        main([*args[:-4], "--pretrain-members", "0", "--out", str(tmp_path / "bad")])
+    assert "--pretrain-members: expected a positive integer" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

@@ -126,6 +126,10 @@ def test_a_cached_interpreter_of_other_settings_is_not_reused(budgetary_run, tmp
     assert main([*args, "--pretrain-trajectories", "9"]) == 2
     assert "trajectories 8 instead of 9" in capsys.readouterr().err
     assert cached.read_bytes() == before and not (out / "model.zip").exists()
+    # An ensemble asked for where one model was pre-trained: refused the same way.
+    assert main([*args, "--pretrain-trajectories", "8", "--pretrain-members", "2"]) == 2
+    assert "members 1 instead of 2" in capsys.readouterr().err
+    assert cached.read_bytes() == before and not (out / "model.zip").exists()
     # The same settings: reused (no second Stage 1).
     assert main([*args, "--pretrain-trajectories", "8"]) == 0
     assert "using the interpreter pre-trained earlier" in capsys.readouterr().err

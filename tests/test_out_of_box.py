@@ -63,6 +63,21 @@ def test_the_placeholder_sets_the_stage1_budget_and_is_checked(small_stage1):
         PCPO("PolcoPolicy", env, policy_kwargs={"interpreter": "pretrained:relational:9"}, **SMALL)
 
 
+def test_the_placeholder_asks_for_an_ensemble(small_stage1):
+    env = HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic")
+    model = PCPO("PolcoPolicy", env, policy_kwargs={"interpreter": "pretrained:budgetary:8:members=2"}, **SMALL)
+    assert model.policy.interpreter.config.members == 2
+    single = PCPO("PolcoPolicy", env, policy_kwargs={"interpreter": "pretrained:budgetary:8"}, **SMALL)
+    assert single.policy.interpreter.config.members == 1
+    # Two files: the ensemble's named for its members, the single model's as before ensembles could be cached.
+    names = sorted(path.name.rsplit("-", 1)[0] for path in small_stage1.glob("*.pt"))
+    assert names == ["budgetary-n8-s0", "budgetary-n8-s0-m2"]
+    # Member 0 of the ensemble is the single model (seed 0); the member seeds 0, 1 differ.
+    ensemble = model.policy.interpreter
+    for name, tensor in single.policy.interpreter.mask_module.state_dict().items():
+        assert ensemble.mask_module.members[0].state_dict()[name].equal(tensor), name
+
+
 def test_ground_truth_needs_no_interpreter(small_stage1):
     PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic"),
          policy_kwargs={"ground_truth": True}, **SMALL)

@@ -132,19 +132,24 @@ def test_the_torch_free_lists_of_text_encoders_agree():
 
 
 @pytest.mark.parametrize(("text", "expected"), [
-    ("pretrained:budgetary", ("budgetary", None, "default")),
-    ("pretrained:budgetary:minilm", ("budgetary", None, "minilm")),
-    ("pretrained:sequential:300:minilm", ("sequential", 300, "minilm")),
-    ("pretrained:relational:300", ("relational", 300, "default")),
+    ("pretrained:budgetary", ("budgetary", None, "default", 1)),
+    ("pretrained:budgetary:minilm", ("budgetary", None, "minilm", 1)),
+    ("pretrained:sequential:300:minilm", ("sequential", 300, "minilm", 1)),
+    ("pretrained:relational:300", ("relational", 300, "default", 1)),
+    ("pretrained:sequential:members=3", ("sequential", None, "default", 3)),
+    ("pretrained:sequential:300:minilm:members=3", ("sequential", 300, "minilm", 3)),
 ])
-def test_the_zoo_placeholder_names_the_text_encoder(text, expected):
+def test_the_zoo_placeholder_names_the_text_encoder_and_the_members(text, expected):
     from sb3_polco.interpreter.cache import PretrainedInterpreter
 
     placeholder = PretrainedInterpreter.parse(text)
-    assert (placeholder.kind, placeholder.trajectories, placeholder.text_encoder) == expected
+    assert (placeholder.kind, placeholder.trajectories, placeholder.text_encoder, placeholder.members) == expected
     assert str(placeholder) == text
     with pytest.raises(ValueError, match="text encoder"):
         PretrainedInterpreter.parse(text + ":bert")
+    for count in ("0", "two", ""):
+        with pytest.raises(ValueError, match="<K> a positive integer"):
+            PretrainedInterpreter.parse(f"pretrained:{expected[0]}:members={count}")
 
 
 @needs_lm
@@ -210,8 +215,11 @@ def test_a_zoo_config_selects_the_text_encoder_for_polco_train(tmp_path):
                     "    interpreter: pretrained:budgetary:300:minilm\n")
     kwargs = load_train_kwargs(path, "HazardWorld-Budgetary-v0")
     assert (kwargs["interpreter"], kwargs["pretrain_trajectories"], kwargs["pretrain_text_encoder"]) == (None, 300, "minilm")
+    assert "pretrain_members" not in kwargs
     path.write_text(path.read_text().replace(":minilm", ""))
     assert "pretrain_text_encoder" not in load_train_kwargs(path, "HazardWorld-Budgetary-v0")
+    path.write_text(path.read_text().replace(":300", ":300:members=3"))
+    assert load_train_kwargs(path, "HazardWorld-Budgetary-v0")["pretrain_members"] == 3
 
 
 @needs_lm

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import sys
 
@@ -21,7 +20,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     """Run Stage 1 and save the interpreter to ``--out``."""
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.model import InterpreterConfig
-    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain, pretrain_ensemble
+    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain_members
 
     check_output_file(args.out, args.overwrite)  # before Stage 1, not after it
     config = None
@@ -47,9 +46,9 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     if args.members < 1:
         raise ValueError(f"--members must be >= 1, got {args.members}")
     quiet = args.json
-    train = pretrain if args.members == 1 else functools.partial(pretrain_ensemble, members=args.members)
-    model, report = train(
+    model, report = pretrain_members(
         settings,
+        args.members,
         data_dir=args.data_dir,
         text_source=args.text_source,
         progress=not quiet,

@@ -47,6 +47,8 @@ class TrainSettings:
     :param pretrain_trajectories: Stage-1 budget when pre-training here (paper: 5,000)
     :param pretrain_text_encoder: the interpreter's text encoder when pre-training here: "default", or "minilm"
         (the pre-trained sentence model; the ``lm`` extra)
+    :param pretrain_members: 1 for one interpreter; K > 1 pre-trains a deep ensemble of K there (member k with seed
+        ``seed + k``; Stage 1 takes K times as long; docs/INTERPRETER.md, "Ensembles")
     :param eval_episodes: test-split episodes of the final evaluation (paper: 5,000)
     :param algo_kwargs: algorithm hyperparameters (``n_steps``, ``target_kl``, ``gamma``, ...)
     :param policy_kwargs: extra policy arguments (ablation switches, sizes)
@@ -73,6 +75,7 @@ class TrainSettings:
     ground_truth: bool = False
     pretrain_trajectories: int = 5000
     pretrain_text_encoder: str = "default"
+    pretrain_members: int = 1
     eval_episodes: int = 1000
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -101,7 +104,7 @@ class TrainSettings:
             raise ValueError(f"algo={self.algo!r}; expected one of {', '.join(ALGOS)}")
         if self.policy not in POLICIES:
             raise ValueError(f"policy={self.policy!r}; expected one of {', '.join(POLICIES)}")
-        for name in ("timesteps", "n_envs", "pretrain_trajectories", "eval_episodes"):
+        for name in ("timesteps", "n_envs", "pretrain_trajectories", "pretrain_members", "eval_episodes"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r}; expected a positive integer")
@@ -358,7 +361,7 @@ def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
 
 def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed, text
-    source and text encoder ("" when it matches)."""
+    source, text encoder and members ("" when it matches)."""
     from sb3_polco.interpreter.io import read_payload
     from sb3_polco.text import make_text_source
 
@@ -370,7 +373,8 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     checks = [("kind", payload["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
               wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
               ("texts", info.get("text_source"), source),
-              ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder)]
+              ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder),
+              ("members", payload["config"].get("members", 1), settings.pretrain_members)]
     return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)
 
 
@@ -396,7 +400,7 @@ def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:
 
 def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: dict) -> str:
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.stage1 import pretrain
+    from sb3_polco.interpreter.stage1 import pretrain_members
 
     path = out / "interpreter.pt"
     wanted = _stage1_settings(settings)
@@ -407,9 +411,8 @@ def _pretrain(settings: TrainSettings, out: Path, progress: bool, log, timings: 
             return str(path)
         log(f"pre-training again: {path} was pre-trained with other settings ({differences})")
     start = time.perf_counter()
-    model, report = pretrain(wanted,
-                             data_dir=settings.data_dir, text_source=settings.text_source, progress=progress,
-                             log=log)
+    model, report = pretrain_members(wanted, settings.pretrain_members, data_dir=settings.data_dir,
+                                     text_source=settings.text_source, progress=progress, log=log)
     timings["pretrain_s"] = time.perf_counter() - start
     save_interpreter(model, path, info=report)
     val = report.get("validation", {})

@@ -51,14 +51,16 @@ def interpreter_spec(interpreter: ConstraintInterpreter | None) -> dict | None:
     return {"config": interpreter.config.to_dict(), "vocabulary": interpreter.vocabulary.to_dict()}
 
 
-def _default_interpreter(model, trajectories: int, text_encoder: str = "default") -> ConstraintInterpreter | None:
+def _default_interpreter(model, trajectories: int, text_encoder: str = "default",
+                         members: int = 1) -> ConstraintInterpreter | None:
     """No interpreter given: the cached pre-trained one for the env's texts (Stage 1 on first use, with a progress
     bar). Without an env that has texts, ``None`` (then PolcoPolicy's own error)."""
     source = env_text_source(model.env)
     if source is None:
         return None
     log = print if model.verbose >= 1 else (lambda message: None)
-    return cache.default_interpreter_for(source, trajectories, progress=True, log=log, text_encoder=text_encoder)
+    return cache.default_interpreter_for(source, trajectories, progress=True, log=log, text_encoder=text_encoder,
+                                         members=members)
 
 
 class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
@@ -138,8 +140,8 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
     @contextmanager
     def algorithm_setup(cls, model) -> Iterator[None]:
         """What PCPO, TRPO and FPO do around building this policy (``CostTRPO._setup_model`` calls it): resolve the
-        interpreter (a file, a module, the saved spec, ``"pretrained:<kind>[:<trajectories>][:minilm]"``, or with none the
-        cached pre-trained one for the env's texts, :mod:`sb3_polco.interpreter.cache`); wrap the env in
+        interpreter (a file, a module, the saved spec, ``"pretrained:<kind>[:<trajectories>][:minilm][:members=<K>]"``,
+        or with none the cached pre-trained one for the env's texts, :mod:`sb3_polco.interpreter.cache`); wrap the env in
         :class:`~sb3_polco.policies.PolcoVecEnv` (and a ``VecMonitor`` first when nothing records episodes);
         train on the interpreter's estimated cost and ĥ_C (``info["estimated_cost"]``,
         ``info["estimated_cost_limit"]``) unless other keys were given, since the agent does not know C; and keep
@@ -149,7 +151,7 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
         placeholder = cache.PretrainedInterpreter.parse(spec) if isinstance(spec, str) else None
         if placeholder is not None:
             interpreter = _default_interpreter(model, placeholder.trajectories or cache.DEFAULT_TRAJECTORIES,
-                                               placeholder.text_encoder)
+                                               placeholder.text_encoder, placeholder.members)
             if interpreter is not None and interpreter.kind != placeholder.kind:
                 raise ValueError(f"interpreter={spec!r}: the env's texts are {interpreter.kind} constraints")
         else:

@@ -21,7 +21,8 @@ The interpreter of ``PolcoPolicy`` is ``policy_kwargs.interpreter``, one of
 
 - ``pretrained:<kind>`` or ``pretrained:<kind>:<trajectories>`` (:class:`PretrainedInterpreter`): a Stage-1
   interpreter of the env's constraint kind pre-trained on random-policy rollouts (paper: 5,000 trajectories); a last
-  ``:minilm`` gives it the pre-trained sentence encoder (the ``lm`` extra).
+  ``:minilm`` gives it the pre-trained sentence encoder (the ``lm`` extra), and a last ``:members=<K>`` makes it a
+  deep ensemble of K (each member pre-trained with its own seed).
   ``polco train`` pre-trains it in the run folder, as it does without ``--interpreter``; the rl-zoo launcher
   (:mod:`sb3_polco.zoo`) pre-trains it once into a cache and hands rl-zoo the file;
 - a file from ``polco pretrain`` (a relative path is relative to the working directory);
@@ -560,8 +561,9 @@ def load_train_kwargs(
 ) -> dict[str, Any]:
     """The :class:`~sb3_polco.cli.training.TrainSettings` arguments of one entry of a config file.
 
-    A ``pretrained:<kind>[:<n>][:minilm]`` interpreter becomes ``interpreter=None`` (``polco train`` pre-trains one in
-    the run folder) and, with ``<n>``, ``pretrain_trajectories=n``; with ``minilm``, ``pretrain_text_encoder``.
+    A ``pretrained:<kind>[:<n>][:minilm][:members=<K>]`` interpreter becomes ``interpreter=None`` (``polco train``
+    pre-trains one in the run folder) and, with ``<n>``, ``pretrain_trajectories=n``; with ``minilm``,
+    ``pretrain_text_encoder``; with ``members=<K>``, ``pretrain_members=K``.
 
     :param path: the config file
     :param env_id: the env whose entry to read
@@ -592,6 +594,8 @@ def to_train_kwargs(checked: dict[str, Any]) -> dict[str, Any]:
             out["pretrain_trajectories"] = placeholder.trajectories
         if placeholder.text_encoder != "default":
             out["pretrain_text_encoder"] = placeholder.text_encoder
+        if placeholder.members != 1:
+            out["pretrain_members"] = placeholder.members
     return out
 
 

@@ -31,7 +31,7 @@ Before ``train`` hands over to rl-zoo, the launcher
 
 - takes the package's ``zoo_configs/<algo>.yml`` (:data:`CONFIG_DIR`) when no ``-conf`` is given;
 - checks the entry of ``--env`` (:func:`sb3_polco.zoo.config.check_entry`; errors name file, key and value);
-- resolves the interpreter placeholder ``policy_kwargs.interpreter: pretrained:<kind>[:<trajectories>]`` to a
+- resolves the interpreter placeholder ``policy_kwargs.interpreter: pretrained:<kind>[:<trajectories>]...`` to a
   pre-trained file (:func:`pretrained_interpreter`: Stage 1 once per kind, budget and training texts, kept in
   :func:`cache_dir`) and gives rl-zoo a copy of the config file with the path filled in (written next to the
   cached interpreters; rl-zoo saves that in the run's ``config.yml``).
@@ -245,7 +245,7 @@ def prepare_train_args(argv: list[str], log: Callable[[str], None] = print) -> l
     env_kwargs = known.env_kwargs if known.env_kwargs is not None else checked["env_kwargs"]
     path = pretrained_interpreter(placeholder.kind, placeholder.trajectories or DEFAULT_TRAJECTORIES,
                                   data_dir=env_kwargs.get("data_dir"), text_source=env_kwargs.get("text_source", "auto"),
-                                  log=log, text_encoder=placeholder.text_encoder)
+                                  log=log, text_encoder=placeholder.text_encoder, members=placeholder.members)
     resolved = _resolved_config(data, name, str(path))
     log(f"{conf} [{name}]: policy_kwargs.interpreter {placeholder} -> {path}; rl-zoo reads {resolved}")
     # argparse keeps the last occurrence: the resolved copy replaces the -conf given.

@@ -15,7 +15,8 @@
 #   target_kl: 0.001.
 # - policy_kwargs.interpreter: pretrained:<kind> is a placeholder for the Stage-1 constraint interpreter of the
 #   env's kind (paper: 5,000 random trajectories; pretrained:<kind>:<n> for n; a last :minilm for the pre-trained
-#   sentence encoder of the lm extra, e.g. pretrained:budgetary:minilm). The rl-zoo launcher pre-trains it
+#   sentence encoder of the lm extra, e.g. pretrained:budgetary:minilm; a last :members=<K> for a deep ensemble of K,
+#   e.g. pretrained:sequential:members=3). The rl-zoo launcher pre-trains it
 #   once into its cache ($POLCO_CACHE_DIR, else ~/.cache/sb3_polco); `polco train` pre-trains it in the run folder.
 #   Put a file from `polco pretrain` there instead, or `ground_truth: true` for the true M_C and h_C.
 # - penalty 1.0: the paper's fixed penalty per unit of cost.
