@@ -279,6 +279,35 @@ def test_interpreters_are_shared_across_tables_and_lavawall_evaluation_resumes(t
     assert results["jobs"][0]["summary"]["by_cost_limit"] == lavawall["by_cost_limit"]
 
 
+def test_a_per_key_table_takes_its_breakdown_from_the_runs_own_evaluation(tmp_path):
+    """train() evaluates on the table's episodes and groups by the kind's field, so the runner writes that evaluation
+    as its per-key file instead of playing the same episodes again; it is what evaluating the saved model gives."""
+    from sb3_polco.cli.training import load_model
+    from sb3_polco.reproduce import execute
+
+    options = tiny(methods=["pn-trpo"], seeds=[0])
+    results = run("table2c", options, out=tmp_path, log=None)
+    folder = tmp_path / "table2c" / "pn-trpo-s0"
+    base = json.loads((folder / "eval.json").read_text())
+    per_key = json.loads((folder / "eval-sequential-by_key.json").read_text())
+    assert per_key["from"] == "eval.json"
+    assert (per_key["overall"], per_key["by_key"]) == (base["overall"], base["by_key"])
+    assert results["jobs"][0]["summary"]["by_key"] == base["by_key"]
+    job = expand(get_table("table2c"), options)[1][0]
+    replay, _ = execute._evaluate(load_model("trpo", folder / "model.zip", kind="sequential"), job.evaluation)
+    assert (replay["overall"], replay["by_key"]) == (base["overall"], base["by_key"])
+
+    # Other episodes, or no per-key breakdown (train() before it grouped by key): the model is evaluated again.
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for change in ({"settings": {**base["settings"], "eval_episodes": 7}}, {"by_key": None}):
+        changed = {k: v for k, v in {**base, **change}.items() if v is not None}
+        (copy / "eval.json").write_text(json.dumps(changed))
+        assert execute._own_evaluation(job, copy) is None
+    (copy / "eval.json").write_text(json.dumps(base))
+    assert execute._own_evaluation(job, copy) == per_key
+
+
 DROP = object()
 
 

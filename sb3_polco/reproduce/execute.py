@@ -6,8 +6,9 @@ nothing finished is ever redone or overwritten:
 
 - no ``eval.json``: train the row (``training.train``), or evaluate the built-in agent, or score the
   interpreters; each writes ``eval.json`` last;
-- a trained row whose table needs another evaluation (Lavawall, per d, per key) and lacks its
-  ``eval-<kind>-by_<group>.json``: evaluate the saved model;
+- a trained row whose table needs another breakdown (Lavawall, per d, per key) and lacks its
+  ``eval-<kind>-by_<group>.json``: take it from ``eval.json`` where that is the same evaluation (``train()``
+  groups by the kind's field, on the same episodes), else evaluate the saved model;
 - no ``job.json``: write where and how long it ran.
 """
 
@@ -20,7 +21,7 @@ import platform
 import time
 from pathlib import Path
 
-from sb3_polco.reproduce.jobs import Job, Pretraining, interpreter_path
+from sb3_polco.reproduce.jobs import EVAL_SEED_OFFSET, Job, Pretraining, interpreter_path
 from sb3_polco.utils import atomic_write_bytes
 
 EVAL_FILE = "eval.json"
@@ -94,7 +95,11 @@ def _run_job(job: Job) -> None:
         else:
             _score_interpreters(job, folder)
     if job.evaluation_file and not (folder / job.evaluation_file).exists():
-        _evaluate_model(job, folder)
+        own = _own_evaluation(job, folder)
+        if own is not None:
+            write_json(folder / job.evaluation_file, own)
+        else:
+            _evaluate_model(job, folder)
     if not (folder / JOB_FILE).exists():
         write_json(folder / JOB_FILE, {"table": job.table, "method": job.method.name, "seed": job.seed,
                                        "wall_s": time.perf_counter() - start, "machine": machine_info()})
@@ -116,6 +121,26 @@ def _evaluate_agent(job: Job, folder: Path) -> None:
     summary.update({"settings": job.settings, "timings": {"eval_s": seconds}})
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / EVAL_FILE, summary)
+
+
+def _own_evaluation(job: Job, folder: Path) -> dict | None:
+    """``train()``'s evaluation in ``eval.json`` as the job's ``evaluation_file``, where it is that evaluation: the
+    same env kind, test episodes, env seed, texts and env arguments, with the table's breakdown (``train()`` groups
+    by the kind's field; run folders written before it did hold h_C groups alone). ``None`` where it is not."""
+    from sb3_polco.envs.registration import kind_of
+
+    base = json.loads((folder / EVAL_FILE).read_text())
+    trained, wanted = base.get("settings", {}), job.evaluation
+    group = f"by_{wanted['group_by']}"
+    same = (group in base and "env" in trained and kind_of(trained["env"]) == wanted["kind"]
+            and wanted["split"] == "test" and trained.get("eval_episodes") == wanted["episodes"]
+            and trained.get("seed") is not None and EVAL_SEED_OFFSET + trained["seed"] == wanted["seed"]
+            and trained.get("env_kwargs", {}) == wanted["env_kwargs"]
+            and all(trained.get(key) == wanted[key] for key in ("data_dir", "text_source")))
+    if not same:
+        return None
+    return {"overall": base["overall"], group: base[group], "settings": wanted,
+            "timings": {"eval_s": base.get("timings", {}).get("eval_s")}, "from": EVAL_FILE}
 
 
 def _evaluate_model(job: Job, folder: Path) -> None:

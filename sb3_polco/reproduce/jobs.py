@@ -150,8 +150,9 @@ class Job:
     :param kind: constraint kind of the interpreter it uses (the training kind)
     :param settings: what it runs with (``TrainSettings`` arguments for a trained row), recorded in its
         ``eval.json`` and compared there when it is read back
-    :param evaluation: the runner's own evaluation of a trained model where ``train()``'s does not give the
-        table's breakdown (``kind``, ``group_by``, ``episodes``, ``seed``, ``env_kwargs``, texts), else ``None``
+    :param evaluation: the evaluation of a trained model the table reads where ``train()``'s may not give it
+        (``kind``, ``group_by``, ``episodes``, ``seed``, ``env_kwargs``, texts), else ``None``; :mod:`.execute`
+        copies it from ``eval.json`` when that is the same evaluation
     """
 
     table: str
@@ -252,7 +253,8 @@ def _job(table: Table, method: Method, seed: int, options: Options) -> Job:
         "policy_kwargs": dict(method.policy_kwargs), "env_kwargs": dict(table.env_kwargs),
         "out": f"{table.name}/{method.slug}-s{seed}",
     }
-    # train()'s own evaluation (its env's test split) serves only tables grouped by h_C: run folders written before
-    # train() grouped by the kind's field hold h_C groups alone. Anything else is the runner's evaluation.
+    # train()'s own evaluation (its env's test split) serves tables grouped by h_C as it is. Run folders written
+    # before train() grouped by the kind's field hold h_C groups alone, so per-d and per-key tables name their own
+    # file, which execute copies from a new eval.json and evaluates anew for an old one.
     own = eval_kind == train_kind and table.group_by == "cost_limit" and eval_env_kwargs == table.env_kwargs
     return Job(table.name, method, seed, train_kind, _plain(settings), None if own else _plain(evaluation))
