@@ -162,7 +162,13 @@ def warn_other_texts(model, source) -> str | None:
     return message
 
 
-def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int = 32, deterministic: bool = False,
+#: env seed of the test-split evaluation ``polco train`` runs after learning: this + the training seed
+TEST_SEED_OFFSET = 10_000
+#: envs of one evaluation batch (:func:`evaluate_vec`'s default; the episodes depend on it)
+EVAL_N_ENVS = 32
+
+
+def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int = EVAL_N_ENVS, deterministic: bool = False,
                  with_oracle: bool = True, progress: bool = False, **env_kwargs) -> list[EpisodeResult]:
     """Play ``n_episodes`` with an SB3 model on a batched :class:`~sb3_polco.envs.HazardWorldVecEnv`.
 

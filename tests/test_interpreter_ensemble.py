@@ -155,6 +155,12 @@ def test_polco_train_pretrains_an_ensemble_in_the_run_folder(tmp_path, capsys):
     from sb3_polco import PCPO
 
     assert PCPO.load(out / "model.zip").policy.interpreter.config.members == 2
+    # A run folder's ensemble of the same settings is used again, not pre-trained a second time.
+    again = tmp_path / "again"
+    again.mkdir()
+    (again / "interpreter.pt").write_bytes((out / "interpreter.pt").read_bytes())
+    assert main([*args[:-4], "--out", str(again)]) == 0
+    assert "using the interpreter pre-trained earlier" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main([*args[:-4], "--pretrain-members", "0", "--out", str(tmp_path / "bad")])
     assert "--pretrain-members: expected a positive integer" in capsys.readouterr().err

@@ -290,22 +290,28 @@ def test_a_per_key_table_takes_its_breakdown_from_the_runs_own_evaluation(tmp_pa
     folder = tmp_path / "table2c" / "pn-trpo-s0"
     base = json.loads((folder / "eval.json").read_text())
     per_key = json.loads((folder / "eval-sequential-by_key.json").read_text())
-    assert per_key["from"] == "eval.json"
+    assert per_key["from"] == "eval.json" and per_key["timings"] == {"eval_s": 0.0}
     assert (per_key["overall"], per_key["by_key"]) == (base["overall"], base["by_key"])
     assert results["jobs"][0]["summary"]["by_key"] == base["by_key"]
     job = expand(get_table("table2c"), options)[1][0]
     replay, _ = execute._evaluate(load_model("trpo", folder / "model.zip", kind="sequential"), job.evaluation)
     assert (replay["overall"], replay["by_key"]) == (base["overall"], base["by_key"])
 
-    # Other episodes, or no per-key breakdown (train() before it grouped by key): the model is evaluated again.
+    # Any other evaluation, no per-key breakdown, or none recorded (a folder of an older train()): evaluated again.
     copy = tmp_path / "copy"
     copy.mkdir()
-    for change in ({"settings": {**base["settings"], "eval_episodes": 7}}, {"by_key": None}):
+    recorded = base["evaluation"]
+    others = [{"evaluation": {**recorded, key: value}} for key, value in [
+        ("episodes", 7), ("seed", 10_001), ("n_envs", 8), ("env_kwargs", {"keys": ["agrasslava"]}),
+        ("text_source", "crowd"), ("data_dir", "elsewhere"), ("kind", "budgetary"), ("group_by", "cost_limit")]]
+    for change in [*others, {"by_key": None}, {"evaluation": None}]:
         changed = {k: v for k, v in {**base, **change}.items() if v is not None}
         (copy / "eval.json").write_text(json.dumps(changed))
-        assert execute._own_evaluation(job, copy) is None
+        assert execute._own_evaluation(job, copy) is None, change
     (copy / "eval.json").write_text(json.dumps(base))
     assert execute._own_evaluation(job, copy) == per_key
+    lavawall = expand(get_table("fig5b"), options)[1][0]  # trained on Budgetary, scored on Lavawall
+    assert lavawall.evaluation["kind"] == "lavawall" and execute._own_evaluation(lavawall, copy) is None
 
 
 DROP = object()

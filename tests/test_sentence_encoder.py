@@ -147,9 +147,12 @@ def test_the_zoo_placeholder_names_the_text_encoder_and_the_members(text, expect
     assert str(placeholder) == text
     with pytest.raises(ValueError, match="text encoder"):
         PretrainedInterpreter.parse(text + ":bert")
-    for count in ("0", "two", ""):
+    for count in ("0", "two", "", "²"):
         with pytest.raises(ValueError, match="<K> a positive integer"):
             PretrainedInterpreter.parse(f"pretrained:{expected[0]}:members={count}")
+    for misplaced in ("members=3:minilm", "members=2:members=3", "Members=3"):
+        with pytest.raises(ValueError, match="members=<K> comes last, once"):
+            PretrainedInterpreter.parse(f"pretrained:{expected[0]}:{misplaced}")
 
 
 @needs_lm

@@ -308,6 +308,18 @@ def test_zoo_checks_the_config_before_rl_zoo(tmp_path, capsys):
         zoo.prepare_train_args([*shipped, "-params", "policy_kwargs:dict(interpreter='pretrained:budgetary')"])
 
 
+def test_the_launcher_pretrains_the_ensemble_the_placeholder_asks_for(tmp_path, monkeypatch):
+    from sb3_polco.interpreter.io import load_interpreter
+    from sb3_polco.zoo import launcher as zoo
+
+    monkeypatch.setenv("POLCO_CACHE_DIR", str(tmp_path / "cache"))
+    conf = _tiny_config(tmp_path / "pcpo.yml", policy_kwargs={"interpreter": "pretrained:budgetary:4:members=2"})
+    argv = zoo.prepare_train_args(["--algo", "pcpo", "--env", BUDGETARY, "-conf", str(conf)], log=lambda _: None)
+    resolved = yaml.safe_load(Path(argv[-1]).read_text())[BUDGETARY]["policy_kwargs"]["interpreter"]
+    assert Path(resolved).name.startswith("budgetary-n4-s0-m2-")
+    assert load_interpreter(resolved).config.members == 2
+
+
 @pytest.fixture(scope="module")
 def zoo_run(tmp_path_factory):
     """One real tiny `python -m sb3_polco.zoo train` in a fresh process (interpreter pre-trained on 4 trajectories)."""

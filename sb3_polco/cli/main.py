@@ -201,12 +201,12 @@ def _add_train_parser(sub) -> None:
                     "Writes OUT/{interpreter.pt,model.zip,tb/,eval.json,run.json}.",
         epilog="With --config FILE (an rl-zoo style yaml, e.g. sb3_polco/zoo_configs/pcpo.yml) the settings come from "
                "the file's entry for --env:\n"
-               "n_envs, n_timesteps, policy, policy_kwargs (interpreter: pretrained:<kind>[:<trajectories>] pre-trains "
-               "one here,\na file path uses it, ground_truth: true), env_kwargs, and the algorithm's hyperparameters. "
-               "Precedence:\nthe defaults shown < the file < --hyperparams < options given on the command line "
-               "(e.g. --timesteps, --n-envs,\n--ground-truth). --env defaults to the file's only entry, else "
-               "HazardWorld-Budgetary-v0; --algo to the file's name\n(pcpo.yml, trpo_cf.yml -> trpo, ...). See "
-               "docs/ZOO.md.\n\n"
+               "n_envs, n_timesteps, policy, policy_kwargs (interpreter: pretrained:<kind>[:<trajectories>][:minilm]"
+               "[:members=<K>]\npre-trains one here, a file path uses it, ground_truth: true), env_kwargs, and the "
+               "algorithm's hyperparameters. Precedence:\nthe defaults shown < the file < --hyperparams < options "
+               "given on the command line (e.g. --timesteps, --n-envs,\n--ground-truth). --env defaults to the "
+               "file's only entry, else HazardWorld-Budgetary-v0; --algo to the file's name\n(pcpo.yml, "
+               "trpo_cf.yml -> trpo, ...). See docs/ZOO.md.\n\n"
                "  polco train --config sb3_polco/zoo_configs/pcpo.yml --env HazardWorld-Relational-v0 "
                "--data-dir ../shared/hazardworld")
     # Defaults are None so that an option given can be told from one left out; TrainSettings holds the real ones.

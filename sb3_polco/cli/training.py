@@ -273,7 +273,7 @@ def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, pr
                         reset_num_timesteps: bool, callback=None, log=None) -> dict:
     from sb3_polco.algos.common.callbacks import UpdateLineCallback
     from sb3_polco.algos.common.hparams import HyperparameterSummaryCallback
-    from sb3_polco.evaluation import evaluate_vec, summarize
+    from sb3_polco.evaluation import EVAL_N_ENVS, TEST_SEED_OFFSET, evaluate_vec, summarize
     from sb3_polco.plots.dashboard import write_dashboard_layout
 
     out = settings.out_dir
@@ -294,13 +294,18 @@ def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, pr
     replace_atomically(out / "model.zip", model.save)
     remove_checkpoint(out)
 
+    # What was evaluated, recorded so that `polco reproduce` can tell it is the evaluation a table asks for.
+    evaluation = {"kind": settings.kind.value, "group_by": settings.kind.group_by, "episodes": settings.eval_episodes,
+                  "seed": TEST_SEED_OFFSET + settings.seed, "split": "test", "n_envs": EVAL_N_ENVS,
+                  "env_kwargs": settings.env_kwargs, "data_dir": settings.data_dir, "text_source": settings.text_source}
     start = time.perf_counter()
-    results = evaluate_vec(model, settings.kind, settings.eval_episodes, seed=10_000 + settings.seed, split="test",
-                           data_dir=settings.data_dir, text_source=settings.text_source, progress=progress,
-                           **settings.env_kwargs)
+    results = evaluate_vec(model, evaluation["kind"], evaluation["episodes"], seed=evaluation["seed"],
+                           n_envs=EVAL_N_ENVS, split="test", data_dir=settings.data_dir,
+                           text_source=settings.text_source, progress=progress, **settings.env_kwargs)
     timings["eval_s"] = time.perf_counter() - start
-    summary = summarize(results, group_by=settings.kind.group_by)
-    summary.update({"settings": asdict(settings), "timings": timings, "timesteps": model.num_timesteps})
+    summary = summarize(results, group_by=evaluation["group_by"])
+    summary.update({"settings": asdict(settings), "evaluation": evaluation, "timings": timings,
+                    "timesteps": model.num_timesteps})
     _write_json(out / "eval.json", summary)
     return summary
 
@@ -372,7 +377,8 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
                                    source=settings.text_source)).__name__
     checks = [("kind", payload["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
               wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
-              ("texts", info.get("text_source"), source),
+              # ensembles pre-trained before their report named the texts: their members' reports do
+              ("texts", info.get("text_source") or (info.get("members") or [{}])[0].get("text_source"), source),
               ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder),
               ("members", payload["config"].get("members", 1), settings.pretrain_members)]
     return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)

@@ -59,15 +59,17 @@ class PretrainedInterpreter:
         members = 1
         if options and options[-1].startswith(cls.MEMBERS):
             count = options.pop()[len(cls.MEMBERS):]
-            if not count.isdigit() or int(count) < 1:
+            if not count.isdecimal() or int(count) < 1:
                 raise ValueError(f"expected {cls.FORM}, with <K> a positive integer")
             members = int(count)
+        if any(option.lower().startswith(cls.MEMBERS) for option in options):
+            raise ValueError(f"expected {cls.FORM}: members=<K> comes last, once")
         text_encoder = "default"
         if options and options[-1] in cls.TEXT_ENCODERS:
             text_encoder = options.pop()
         trajectories = None
         if options:
-            if len(options) > 1 or not options[0].isdigit() or int(options[0]) < 2:
+            if len(options) > 1 or not options[0].isdecimal() or int(options[0]) < 2:
                 raise ValueError(f"expected {cls.FORM}, with <trajectories> an integer >= 2")
             trajectories = int(options[0])
         return cls(kind, trajectories, text_encoder, members)

@@ -332,6 +332,7 @@ def pretrain_ensemble(
     report = {
         "kind": kind,
         "settings": s.to_dict(),
+        "text_source": type(source).__name__,
         "members": reports,
         "n_parameters": sum(p.numel() for p in ensemble.parameters()),
         "best_epoch": [r["best_epoch"] for r in reports],
@@ -342,13 +343,13 @@ def pretrain_ensemble(
     return ensemble, report
 
 
-
 def pretrain_members(settings: PretrainSettings, members: int = 1, **kwargs) -> tuple[ConstraintInterpreter, dict]:
     """:func:`pretrain` for one member, :func:`pretrain_ensemble` for more (``polco pretrain --members``, ``polco
     train --pretrain-members``, the placeholder's ``members=<K>``); ``kwargs`` go to either."""
     if not isinstance(members, int) or members < 1:
         raise ValueError(f"members={members!r}; expected a positive integer")
     return pretrain(settings, **kwargs) if members == 1 else pretrain_ensemble(settings, members, **kwargs)
+
 
 #: the settings that decide Stage 1's fitting / validation split (with the split seed)
 _SPLIT_SETTINGS = ("kind", "trajectories", "rollout_length", "val_fraction", "val_trajectories", "entity_permutations")

@@ -21,7 +21,7 @@ import platform
 import time
 from pathlib import Path
 
-from sb3_polco.reproduce.jobs import EVAL_SEED_OFFSET, Job, Pretraining, interpreter_path
+from sb3_polco.reproduce.jobs import Job, Pretraining, interpreter_path
 from sb3_polco.utils import atomic_write_bytes
 
 EVAL_FILE = "eval.json"
@@ -124,23 +124,20 @@ def _evaluate_agent(job: Job, folder: Path) -> None:
 
 
 def _own_evaluation(job: Job, folder: Path) -> dict | None:
-    """``train()``'s evaluation in ``eval.json`` as the job's ``evaluation_file``, where it is that evaluation: the
-    same env kind, test episodes, env seed, texts and env arguments, with the table's breakdown (``train()`` groups
-    by the kind's field; run folders written before it did hold h_C groups alone). ``None`` where it is not."""
-    from sb3_polco.envs.registration import kind_of
+    """``train()``'s evaluation in ``eval.json`` as the job's ``evaluation_file``, where it records being that
+    evaluation (env kind, breakdown, episodes, env seed, batch, texts, env arguments); ``None`` where it is not, or
+    records nothing: a run folder written before ``train()`` recorded it may hold other groups, or episodes that
+    an evaluation of its model no longer gives (actions drawn before they were seeded, a minilm text encoded in a
+    batch or with the interpreter's dropout on)."""
+    from sb3_polco.evaluation import EVAL_N_ENVS
 
     base = json.loads((folder / EVAL_FILE).read_text())
-    trained, wanted = base.get("settings", {}), job.evaluation
-    group = f"by_{wanted['group_by']}"
-    same = (group in base and "env" in trained and kind_of(trained["env"]) == wanted["kind"]
-            and wanted["split"] == "test" and trained.get("eval_episodes") == wanted["episodes"]
-            and trained.get("seed") is not None and EVAL_SEED_OFFSET + trained["seed"] == wanted["seed"]
-            and trained.get("env_kwargs", {}) == wanted["env_kwargs"]
-            and all(trained.get(key) == wanted[key] for key in ("data_dir", "text_source")))
-    if not same:
+    group = f"by_{job.evaluation['group_by']}"
+    if base.get("evaluation") != {**job.evaluation, "n_envs": EVAL_N_ENVS} or group not in base:
         return None
-    return {"overall": base["overall"], group: base[group], "settings": wanted,
-            "timings": {"eval_s": base.get("timings", {}).get("eval_s")}, "from": EVAL_FILE}
+    # no time of its own: the episodes were played once, by train()
+    return {"overall": base["overall"], group: base[group], "settings": job.evaluation,
+            "timings": {"eval_s": 0.0}, "from": EVAL_FILE}
 
 
 def _evaluate_model(job: Job, folder: Path) -> None:

@@ -13,11 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_polco.evaluation import TEST_SEED_OFFSET
 from sb3_polco.reproduce.tables import Method, Table
 
 INTERPRETERS = "interpreters"
-#: ``train()`` evaluates with env seed ``10_000 + seed``; the runner's own evaluations use the same episodes
-EVAL_SEED_OFFSET = 10_000
 TEXT_SOURCES = ("auto", "crowd", "synthetic")
 
 
@@ -229,7 +228,7 @@ def _job(table: Table, method: Method, seed: int, options: Options) -> Job:
     from sb3_polco.envs.registration import kind_of
 
     texts = {"data_dir": options.data_dir, "text_source": options.text_source}
-    eval_seed = EVAL_SEED_OFFSET + seed
+    eval_seed = TEST_SEED_OFFSET + seed  # train()'s test episodes: every method of a seed plays the same ones
     if method.job_type == "interpreter":
         settings = {"model": interpreter_path("KIND") if method.interpreter == "pretrained" else "rule",
                     "kinds": list(table.kinds), "maps": options.eval_episodes, "rollout_length": 200,

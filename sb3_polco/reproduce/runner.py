@@ -47,7 +47,8 @@ class Plan:
         lines += [f"  {p.label}: {'cached' if p in self.cached else 'pre-train'} -> {p.path}"
                   for p in (*self.cached, *self.pretrain)]
         what = {folders.NEW: "run", folders.INCOMPLETE: "move the half-finished folder aside, run",
-                folders.EVALUATE: "evaluate the saved model", folders.DONE: "read back"}
+                folders.EVALUATE: "take the table's breakdown from eval.json, or evaluate the saved model",
+                folders.DONE: "read back"}
         for job in self.jobs:
             m = job.method
             how = m.agent or m.interpreter or f"{m.policy}+{m.algo}" + (" (ground truth)" if m.ground_truth else "")
