@@ -300,8 +300,8 @@ def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, pr
                   "env_kwargs": settings.env_kwargs, "data_dir": settings.data_dir, "text_source": settings.text_source}
     start = time.perf_counter()
     results = evaluate_vec(model, evaluation["kind"], evaluation["episodes"], seed=evaluation["seed"],
-                           n_envs=EVAL_N_ENVS, split="test", data_dir=settings.data_dir,
-                           text_source=settings.text_source, progress=progress, **settings.env_kwargs)
+                           n_envs=evaluation["n_envs"], split=evaluation["split"], data_dir=evaluation["data_dir"],
+                           text_source=evaluation["text_source"], progress=progress, **evaluation["env_kwargs"])
     timings["eval_s"] = time.perf_counter() - start
     summary = summarize(results, group_by=evaluation["group_by"])
     summary.update({"settings": asdict(settings), "evaluation": evaluation, "timings": timings,
