@@ -354,6 +354,46 @@ def test_an_unknown_text_encoder_is_named(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("members", [0, -1, True, 1.5])
+def test_a_bad_member_count_is_named(members, tmp_path):
+    with pytest.raises(ValueError, match=f"pretrain_members={members!r}; expected a positive integer"):
+        run("table2a", tiny(pretrain_members=members), out=tmp_path, log=None)
+    assert not any(tmp_path.iterdir())
+
+
+def test_pretrain_members_pretrains_an_ensemble_and_a_cached_file_must_match(tiny_run, tmp_path, capsys):
+    import torch
+
+    # the tiny run's one-model interpreter is not the ensemble asked for: refused, nothing written
+    out = _copy(tiny_run, tmp_path)
+    before = mtimes(out)
+    argv = ["table2a", "--methods", "pn-trpo", "--seeds", "0", "--timesteps", "32", "--n-envs", "4", "--n-steps", "8",
+            "--eval-episodes", "8", "--text-source", "synthetic", "--pretrain-trajectories", "4", "--pretrain-epochs",
+            "1", "--pretrain-members", "2"]
+    with pytest.raises(ValueError, match=r"holds 1 model\(s\), but this invocation asks for --pretrain-members 2"):
+        run("table2a", tiny(methods=["pn-trpo"], seeds=[2], pretrain_members=2), out=out, log=None)
+    assert mtimes(out) == before
+    # another OUT, from the command line: Stage 1 joins two models (seeds 0 and 1), the runs use the ensemble
+    fresh = tmp_path / "ensemble"
+    assert main([*argv, "--out", str(fresh)]) == 0
+    payload = torch.load(fresh / "interpreters" / "budgetary.pt", weights_only=True)
+    assert payload["config"]["members"] == 2
+    assert [m["settings"]["seed"] for m in payload["info"]["members"]] == [0, 1]
+    assert "2-member ensemble" in (fresh / "table2a" / "results.md").read_text()
+    assert "ensemble" not in (tiny_run[0] / "table2a" / "results.md").read_text()
+    # a second invocation with a new seed takes the cached ensemble as matching; one asking for one model is refused
+    interpreter = (fresh / "interpreters" / "budgetary.pt").stat().st_mtime_ns
+    assert main([*argv, "--seeds", "0", "1", "--out", str(fresh)]) == 0
+    results = json.loads((fresh / "table2a" / "results.json").read_text())
+    assert results["counts"] == {"ran": 1, "evaluated": 0, "read back": 1, "failed": 0}
+    assert (fresh / "interpreters" / "budgetary.pt").stat().st_mtime_ns == interpreter
+    capsys.readouterr()
+    before = mtimes(fresh)
+    assert main([*argv[:-1], "1", "--seeds", "2", "--out", str(fresh)]) == 2
+    assert "holds 2 model(s), but this invocation asks for --pretrain-members 1" in capsys.readouterr().err
+    assert mtimes(fresh) == before
+
+
 @needs_lm
 def test_the_minilm_text_encoder_pretrains_its_own_interpreters(tiny_run, tmp_path):
     # for a new run, a cached default-encoder interpreter is not the one asked for: refused, nothing written

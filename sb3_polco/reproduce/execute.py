@@ -72,12 +72,13 @@ def execute(task: Job | Pretraining) -> None:
 
 def _pretrain(task: Pretraining) -> None:
     from sb3_polco.interpreter.io import save_interpreter
-    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
+    from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain_members
 
     if Path(task.path).exists():
         return
-    model, report = pretrain(PretrainSettings.from_dict({**task.settings, "threads": task.threads}), data_dir=task.data_dir,
-                             text_source=task.text_source, progress=False, log=None)
+    settings = PretrainSettings.from_dict({**task.settings, "threads": task.threads})
+    model, report = pretrain_members(settings, task.members, data_dir=task.data_dir, text_source=task.text_source,
+                                     progress=False, log=None)
     report["machine"] = machine_info()
     save_interpreter(model, task.path, info=report)
 

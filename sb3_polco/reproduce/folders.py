@@ -14,6 +14,7 @@ A job folder without ``eval.json`` is half-finished: it is renamed aside, never 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import platform
@@ -120,9 +121,17 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
     from sb3_polco.text import make_text_source
 
     path = out / pretraining.path
-    info = read_payload(path).get("info", {})
+    payload = read_payload(path)
+    info = payload.get("info", {})
     recorded = info.get("settings", {})
-    requested = PretrainSettings.from_dict(pretraining.settings).resolved().to_dict()
+    members = (payload.get("config") or {}).get("members", 1)
+    if members != pretraining.members:
+        raise ValueError(f"{path} holds {members} model(s), but this invocation asks for --pretrain-members "
+                         f"{pretraining.members}; use the same Stage-1 options or another --out")
+    settings = PretrainSettings.from_dict(pretraining.settings).resolved()
+    if members > 1:  # an ensemble records its member 0's settings with the split seed its members shared
+        settings = dataclasses.replace(settings, split_seed=settings.effective_split_seed)
+    requested = settings.to_dict()
     for key, value in requested.items():
         if key == "threads":
             continue

@@ -56,6 +56,8 @@ class Options:
     :param pretrain_rollout_length: Stage-1 trajectory length (paper: 200)
     :param pretrain_text_encoder: the interpreters' text encoder: "default" (an embedding learnt on the train
         texts) or "minilm" (the frozen pre-trained sentence model of the ``lm`` extra)
+    :param pretrain_members: models per interpreter; more than one is a deep ensemble of models pre-trained with
+        seeds 0, 1, ... (:func:`~sb3_polco.interpreter.stage1.pretrain_members`)
     """
 
     seeds: Sequence[int] = (0, 1, 2)
@@ -70,12 +72,13 @@ class Options:
     pretrain_epochs: int | None = None
     pretrain_rollout_length: int = 200
     pretrain_text_encoder: str = "default"
+    pretrain_members: int = 1
 
     def check(self, table: Table) -> None:
         """Raise ``ValueError`` naming the first bad option; resolves ``data_dir`` to an absolute path."""
         self.seeds = check_seeds(self.seeds)
         for name in ("timesteps", "n_envs", "eval_episodes", "pretrain_trajectories", "pretrain_epochs",
-                     "pretrain_rollout_length"):
+                     "pretrain_rollout_length", "pretrain_members"):
             value = getattr(self, name)
             optional = name in ("timesteps", "pretrain_epochs")
             if not (optional and value is None) and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
@@ -120,6 +123,8 @@ class Pretraining:
     :param settings: :class:`~sb3_polco.interpreter.stage1.PretrainSettings` arguments
     :param data_dir: crowd-sourced texts
     :param text_source: "auto", "crowd" or "synthetic"
+    :param members: models in the interpreter (more than one: a deep ensemble; member ``k`` is pre-trained with
+        seed ``k``)
     :param threads: torch threads of the pre-training (not part of the settings a cached file is checked
         against: it changes the numerics, not what is learned)
     """
@@ -128,6 +133,7 @@ class Pretraining:
     settings: dict[str, Any]
     data_dir: str | None
     text_source: str
+    members: int = 1
     threads: int = 1
 
     @property
@@ -136,7 +142,8 @@ class Pretraining:
 
     @property
     def label(self) -> str:
-        return f"Stage 1 ({self.kind} interpreter)"
+        ensemble = f", {self.members}-member ensemble" if self.members > 1 else ""
+        return f"Stage 1 ({self.kind} interpreter{ensemble})"
 
 
 @dataclass
@@ -209,7 +216,7 @@ def expand(table: Table, options: Options) -> tuple[list[Pretraining], list[Job]
         Pretraining(kind, {"kind": kind, "trajectories": options.pretrain_trajectories,
                            "epochs": options.pretrain_epochs, "rollout_length": options.pretrain_rollout_length,
                            "seed": 0, "config": _interpreter_config(kind, options.pretrain_text_encoder)},
-                    options.data_dir, options.text_source)
+                    options.data_dir, options.text_source, options.pretrain_members)
         for kind in kinds
     ]
     return pretrainings, jobs

@@ -150,6 +150,8 @@ def format_markdown(table: Table, results: dict) -> str:
         val = f"; validation acc {v['acc']:.3f}, auc {v['auc']:.3f}, mse {v['mse']:.3f}" if v else ""
         encoder = (info["settings"].get("config") or {}).get("text_encoder", "default")
         encoder = "" if encoder == "default" else f", text encoder {encoder}"
+        if info.get("members", 1) > 1:
+            encoder += f", {info['members']}-member ensemble"
         text.append(f"Stage 1 ({kind}): {info['path']}, {info['settings'].get('trajectories')} trajectories"
                     f"{encoder}, pre-trained in {_duration(info.get('total_time_s'))}{val}.")
     text += [

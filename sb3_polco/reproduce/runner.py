@@ -198,8 +198,10 @@ def _interpreters(p: Plan) -> dict:
     for kind in sorted({Path(path).stem for job in p.jobs for path in job.interpreters}):
         path = p.out / "interpreters" / f"{kind}.pt"
         if path.exists():
-            info = read_payload(path).get("info", {})
+            payload = read_payload(path)
+            info = payload.get("info", {})
             out[kind] = {"path": str(path.relative_to(p.out)), "settings": info.get("settings", {}),
+                         "members": (payload.get("config") or {}).get("members", 1),
                          "validation": info.get("validation"), "total_time_s": info.get("total_time_s"),
                          "text_source": info.get("text_source")}
     return out
