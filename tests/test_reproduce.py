@@ -16,6 +16,7 @@ from sb3_polco.interpreter.sentence_model import PACKAGE, installed_version
 from sb3_polco.reproduce import JobsFailed, Options, get_table, run
 from sb3_polco.reproduce.commands import main
 from sb3_polco.reproduce.jobs import expand
+from sb3_polco.reproduce.runner import plan
 from sb3_polco.reproduce.transport import pack, unpack
 
 needs_lm = pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
@@ -379,6 +380,9 @@ def test_pretrain_members_pretrains_an_ensemble_and_a_cached_file_must_match(tin
     payload = torch.load(fresh / "interpreters" / "budgetary.pt", weights_only=True)
     assert payload["config"]["members"] == 2
     assert [m["settings"]["seed"] for m in payload["info"]["members"]] == [0, 1]
+    from sb3_polco import TRPO
+
+    assert TRPO.load(fresh / "table2a" / "pn-trpo-s0" / "model.zip").policy.interpreter.config.members == 2
     assert "2-member ensemble" in (fresh / "table2a" / "results.md").read_text()
     assert "ensemble" not in (tiny_run[0] / "table2a" / "results.md").read_text()
     # a second invocation with a new seed takes the cached ensemble as matching; one asking for one model is refused
@@ -392,6 +396,64 @@ def test_pretrain_members_pretrains_an_ensemble_and_a_cached_file_must_match(tin
     assert main([*argv[:-1], "1", "--seeds", "2", "--out", str(fresh)]) == 2
     assert "holds 2 model(s), but this invocation asks for --pretrain-members 1" in capsys.readouterr().err
     assert mtimes(fresh) == before
+
+
+def test_pretrain_members_on_the_command_line_and_in_the_dry_run(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["table2a", "--pretrain-members", "0", "--out", str(tmp_path / "out")])
+    assert "--pretrain-members" in capsys.readouterr().err and not (tmp_path / "out").exists()
+    assert main(["table2c", "--pretrain-members", "3", "--text-source", "synthetic", "--dry-run",
+                 "--out", str(tmp_path / "out")]) == 0
+    assert "Stage 1 (sequential interpreter, 3-member ensemble): pre-train" in capsys.readouterr().out
+
+
+def _ensemble_of(tmp_path, tiny_run, reports=True, named_texts=True, **member_changes):
+    """A copy of the tiny run whose budgetary interpreter claims to be a 2-member ensemble of its model: member 1
+    recorded with seed 1 and ``member_changes`` (``reports=False``: no member reports at all; ``named_texts=False``:
+    the texts named by member 0's report only, as ensembles pre-trained before the report named them)."""
+    import torch
+
+    out = _copy(tiny_run, tmp_path)
+    path = out / "interpreters" / "budgetary.pt"
+    payload = torch.load(path, weights_only=True)
+    settings = {**payload["info"]["settings"], "split_seed": 0}
+    members = [{"settings": settings, "text_source": payload["info"]["text_source"]},
+               {"settings": {**settings, "seed": 1, **member_changes}}]
+    payload["config"]["members"] = 2
+    payload["info"] = {**payload["info"], "settings": settings, "members": members if reports else []}
+    if not named_texts:
+        del payload["info"]["text_source"]
+    torch.save(payload, path)
+    return out
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({}, None),
+    ({"named_texts": False}, None),
+    ({"seed": 7}, r"budgetary.pt \(member 1\) was pre-trained with seed=7, but this invocation asks for seed=1"),
+    ({"epochs": 9}, r"\(member 1\) was pre-trained with epochs=9, but this invocation asks for epochs=1"),
+    ({"reports": False}, r"holds 2 models but records 0 member reports"),
+])
+def test_every_member_of_a_cached_ensemble_is_compared(tiny_run, tmp_path, changes, message):
+    out = _ensemble_of(tmp_path, tiny_run, **changes)
+    options = tiny(methods=["pn-trpo"], seeds=[2], pretrain_members=2)
+    if message is None:  # member k with seed k, the split seed written out: the ensemble asked for
+        planned = plan("table2a", options, out=out)
+        assert [p.kind for p in planned.cached] == ["budgetary"] and not planned.pretrain
+        return
+    before = mtimes(out)
+    with pytest.raises(ValueError, match=message):
+        run("table2a", options, out=out, log=None)
+    assert mtimes(out) == before
+
+
+def test_a_single_model_with_its_split_seed_written_out_is_the_one_asked_for(tiny_run, tmp_path):
+    out = _copy(tiny_run, tmp_path)
+    _record(out / "interpreters" / "budgetary.pt", split_seed=0)  # polco pretrain --seed 0 --split-seed 0
+    assert plan("table2a", tiny(methods=["pn-trpo"], seeds=[2]), out=out).cached
+    _record(out / "interpreters" / "budgetary.pt", split_seed=1)
+    with pytest.raises(ValueError, match="pre-trained with split_seed=1, but this invocation asks for split_seed=0"):
+        plan("table2a", tiny(methods=["pn-trpo"], seeds=[2]), out=out)
 
 
 @needs_lm

@@ -14,7 +14,6 @@ A job folder without ``eval.json`` is half-finished: it is renamed aside, never 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import os
 import platform
@@ -114,7 +113,9 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
 
     Every setting is compared, the per-kind defaults included (resolved as :func:`pretrain` resolves them), so
     a file pre-trained before a default changed is refused rather than silently reused. Only ``threads`` is
-    left out: it changes the numerics, not what is learned.
+    left out: it changes the numerics, not what is learned. The split seed is compared as the seed of the split
+    it gives (``split_seed``, else ``seed``). An ensemble must hold ``pretraining.members`` models, member ``k``
+    pre-trained with seed ``k`` and otherwise the same settings.
     """
     from sb3_polco.interpreter.io import read_payload
     from sb3_polco.interpreter.stage1 import PretrainSettings
@@ -123,30 +124,46 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
     path = out / pretraining.path
     payload = read_payload(path)
     info = payload.get("info", {})
-    recorded = info.get("settings", {})
     members = (payload.get("config") or {}).get("members", 1)
     if members != pretraining.members:
         raise ValueError(f"{path} holds {members} model(s), but this invocation asks for --pretrain-members "
                          f"{pretraining.members}; use the same Stage-1 options or another --out")
-    settings = PretrainSettings.from_dict(pretraining.settings).resolved()
-    if members > 1:  # an ensemble records its member 0's settings with the split seed its members shared
-        settings = dataclasses.replace(settings, split_seed=settings.effective_split_seed)
-    requested = settings.to_dict()
+    requested = _split_by_seed(PretrainSettings.from_dict(pretraining.settings).resolved().to_dict())
+    _compare_settings(path, "", info.get("settings", {}), requested)
+    reports = info.get("members", []) if members > 1 else []
+    if members > 1 and len(reports) != members:
+        raise ValueError(f"{path} holds {members} models but records {len(reports)} member reports; use another "
+                         f"--out, or move the file away to pre-train it again")
+    for k, report in enumerate(reports):
+        _compare_settings(path, f" (member {k})", report.get("settings", {}), {**requested, "seed": requested["seed"] + k})
+    source = type(make_text_source(pretraining.kind, "train", data_dir=pretraining.data_dir,
+                                   source=pretraining.text_source)).__name__
+    # ensembles pre-trained before their report named the texts: their members' reports do
+    recorded_source = info.get("text_source") or (reports[0].get("text_source") if reports else None)
+    if recorded_source != source:
+        raise ValueError(f"{path} was pre-trained on {recorded_source} texts, but this invocation uses "
+                         f"{source}; use the same texts or another --out")
+
+
+def _split_by_seed(settings: dict) -> dict:
+    """``settings`` with ``split_seed`` as the seed of the split it gives (``None`` means ``seed``'s)."""
+    if "split_seed" in settings and settings["split_seed"] is None:
+        return {**settings, "split_seed": settings.get("seed")}
+    return settings
+
+
+def _compare_settings(path: Path, which: str, recorded: dict, requested: dict) -> None:
+    recorded = _split_by_seed(recorded)
     for key, value in requested.items():
         if key == "threads":
             continue
         if key not in recorded:
-            raise ValueError(f"{path} does not record the Stage-1 setting {key} (pre-trained by an older "
+            raise ValueError(f"{path}{which} does not record the Stage-1 setting {key} (pre-trained by an older "
                              f"sb3_polco?); this invocation asks for {key}={value!r}; use another --out, or move "
                              f"the file away to pre-train it again")
         if recorded[key] != value:
-            raise ValueError(f"{path} was pre-trained with {key}={recorded[key]!r}, but this invocation asks "
+            raise ValueError(f"{path}{which} was pre-trained with {key}={recorded[key]!r}, but this invocation asks "
                              f"for {key}={value!r}; use the same Stage-1 options or another --out")
-    source = type(make_text_source(pretraining.kind, "train", data_dir=pretraining.data_dir,
-                                   source=pretraining.text_source)).__name__
-    if info.get("text_source") != source:
-        raise ValueError(f"{path} was pre-trained on {info.get('text_source')} texts, but this invocation uses "
-                         f"{source}; use the same texts or another --out")
 
 
 def move_aside(out: Path, job: Job) -> Path:

@@ -2,8 +2,8 @@
 
 1. Expand the table into Stage-1 pre-trainings and jobs (:mod:`.jobs`) and check everything before anything
    runs: options, the contents of ``OUT``, the settings of finished runs, cached interpreters, the texts.
-2. Stage 1: pre-train one interpreter per kind (seed 0) into ``OUT/interpreters/<kind>.pt``, unless it is
-   there; every run of that kind, in every table of ``OUT``, uses it.
+2. Stage 1: pre-train one interpreter per kind (seed 0; an ensemble: seeds 0 .. K-1) into
+   ``OUT/interpreters/<kind>.pt``, unless it is there; every run of that kind, in every table of ``OUT``, uses it.
 3. Run the jobs, ``--workers`` at a time in local processes or as Ray tasks; a finished job folder is read
    back, a half-finished one is moved aside and redone.
 4. Write ``OUT/<table>/results.json`` and ``results.md`` after every job, so they always show what is done.

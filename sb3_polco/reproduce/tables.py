@@ -159,9 +159,9 @@ TABLES: dict[str, Table] = {
               show_overall=False,
               notes="Cell accuracy and ROC AUC of M̂_C over every cell of every observation, MSE of ĥ_C per map, "
                     "on --eval-episodes fresh test-split constraint-map pairs with one random 200-step "
-                    "trajectory each. The interpreter is Stage 1's (OUT/interpreters/<kind>.pt, seed 0), so the "
-                    "spread over seeds is that of the test maps only. The rule-based baseline (naive Bayes over "
-                    "word counts, appendix A.2) is fitted on the train split."),
+                    "trajectory each. The interpreter is Stage 1's (OUT/interpreters/<kind>.pt, seed 0; an "
+                    "ensemble: seeds 0..K-1), so the spread over seeds is that of the test maps only. The "
+                    "rule-based baseline (naive Bayes over word counts, appendix A.2) is fitted on the train split."),
         Table("fig5b", "Fig. 5(b)", "Generalization to Lavawall: trained on Hazard World, evaluated on Lavawall, "
               "per h_C", (RW, CF_TRPO, CF_PCPO, PN_TRPO, PN_FPO, POLCO, ORACLE), "cost_limit", "h_C",
               env="HazardWorld-Budgetary-v0", env_kwargs={"keys": [f"lava{h}" for h in range(6)]},
