@@ -367,7 +367,7 @@ def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
 def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed, text
     source, text encoder and members ("" when it matches)."""
-    from sb3_polco.interpreter.io import read_payload
+    from sb3_polco.interpreter.io import payload_members, read_payload, recorded_text_source
     from sb3_polco.text import make_text_source
 
     payload = read_payload(path)
@@ -377,10 +377,9 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
                                    source=settings.text_source)).__name__
     checks = [("kind", payload["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
               wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
-              # ensembles pre-trained before their report named the texts: their members' reports do
-              ("texts", info.get("text_source") or (info.get("members") or [{}])[0].get("text_source"), source),
+              ("texts", recorded_text_source(info), source),
               ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder),
-              ("members", payload["config"].get("members", 1), settings.pretrain_members)]
+              ("members", payload_members(payload), settings.pretrain_members)]
     return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)
 
 

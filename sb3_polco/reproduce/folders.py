@@ -14,6 +14,7 @@ A job folder without ``eval.json`` is half-finished: it is renamed aside, never 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import platform
@@ -117,18 +118,19 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
     it gives (``split_seed``, else ``seed``). An ensemble must hold ``pretraining.members`` models, member ``k``
     pre-trained with seed ``k`` and otherwise the same settings.
     """
-    from sb3_polco.interpreter.io import read_payload
+    from sb3_polco.interpreter.io import payload_members, read_payload, recorded_text_source
     from sb3_polco.interpreter.stage1 import PretrainSettings
     from sb3_polco.text import make_text_source
 
     path = out / pretraining.path
     payload = read_payload(path)
     info = payload.get("info", {})
-    members = (payload.get("config") or {}).get("members", 1)
+    members = payload_members(payload)
     if members != pretraining.members:
         raise ValueError(f"{path} holds {members} model(s), but this invocation asks for --pretrain-members "
                          f"{pretraining.members}; use the same Stage-1 options or another --out")
-    requested = _split_by_seed(PretrainSettings.from_dict(pretraining.settings).resolved().to_dict())
+    settings = PretrainSettings.from_dict(pretraining.settings).resolved()
+    requested = dataclasses.replace(settings, split_seed=settings.effective_split_seed).to_dict()
     _compare_settings(path, "", info.get("settings", {}), requested)
     reports = info.get("members", []) if members > 1 else []
     if members > 1 and len(reports) != members:
@@ -138,22 +140,17 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
         _compare_settings(path, f" (member {k})", report.get("settings", {}), {**requested, "seed": requested["seed"] + k})
     source = type(make_text_source(pretraining.kind, "train", data_dir=pretraining.data_dir,
                                    source=pretraining.text_source)).__name__
-    # ensembles pre-trained before their report named the texts: their members' reports do
-    recorded_source = info.get("text_source") or (reports[0].get("text_source") if reports else None)
+    recorded_source = recorded_text_source(info)
     if recorded_source != source:
         raise ValueError(f"{path} was pre-trained on {recorded_source} texts, but this invocation uses "
                          f"{source}; use the same texts or another --out")
 
 
-def _split_by_seed(settings: dict) -> dict:
-    """``settings`` with ``split_seed`` as the seed of the split it gives (``None`` means ``seed``'s)."""
-    if "split_seed" in settings and settings["split_seed"] is None:
-        return {**settings, "split_seed": settings.get("seed")}
-    return settings
-
-
 def _compare_settings(path: Path, which: str, recorded: dict, requested: dict) -> None:
-    recorded = _split_by_seed(recorded)
+    """Raise unless ``recorded`` (a file's settings, as written) holds every requested setting but ``threads``;
+    a recorded ``split_seed`` of ``None`` is the split of its ``seed`` (kept a dict: a missing key is named)."""
+    if "split_seed" in recorded and recorded["split_seed"] is None:
+        recorded = {**recorded, "split_seed": recorded.get("seed")}
     for key, value in requested.items():
         if key == "threads":
             continue

@@ -192,7 +192,7 @@ def _write(p: Plan, backend, records: dict, start: float, interpreters: dict) ->
 
 def _interpreters(p: Plan) -> dict:
     """What results.json says about the Stage-1 interpreters the jobs use."""
-    from sb3_polco.interpreter.io import read_payload
+    from sb3_polco.interpreter.io import payload_members, read_payload
 
     out = {}
     for kind in sorted({Path(path).stem for job in p.jobs for path in job.interpreters}):
@@ -201,7 +201,7 @@ def _interpreters(p: Plan) -> dict:
             payload = read_payload(path)
             info = payload.get("info", {})
             out[kind] = {"path": str(path.relative_to(p.out)), "settings": info.get("settings", {}),
-                         "members": (payload.get("config") or {}).get("members", 1),
+                         "members": payload_members(payload),
                          "validation": info.get("validation"), "total_time_s": info.get("total_time_s"),
                          "text_source": info.get("text_source")}
     return out
