@@ -34,11 +34,14 @@ from sb3_polco.interpreter.seen_map import VIEW_IN_WINDOW, empty_map, update_see
 from sb3_polco.interpreter.sentence_model import check_reference, reference, shared_model
 from sb3_polco.interpreter.text_encoder import TEXT_ENCODERS
 from sb3_polco.interpreter.threshold_module import ThresholdModule
-from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary, mission_tokens
-from sb3_polco.text.tokenizer import tokenize
+from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary, WordRepair, mission_tokens
+from sb3_polco.text.tokenizer import bucket_id, tokenize
 
-#: 2: only the adopted variants (one sequential memory, leaky ReLU for relational); 1: any variant
-CONFIG_VERSION = 3
+#: 4: ``repair_words`` recorded (files before it read texts without the repair); 3: ``seen_map`` recorded; 2: only the
+#: adopted variants (one sequential memory, leaky ReLU for relational); 1: any variant
+CONFIG_VERSION = 4
+#: missions whose repaired ids an interpreter remembers before it forgets them all
+_REPAIR_MEMORY = 50_000
 
 
 @dataclass
@@ -81,6 +84,9 @@ class InterpreterConfig:
     :param text_model: "minilm": the sentence model's package and version (``None``: the installed one,
         :func:`~sb3_polco.interpreter.sentence_model.reference`); an interpreter is only built where that one is
         installed
+    :param repair_words: read each word unknown to the vocabulary as the known word(s) it most likely is (a typo,
+        words run together; :class:`~sb3_polco.text.WordRepair`) before the text encoder sees it; files made before
+        the option existed read without it
     """
 
     kind: str
@@ -103,6 +109,7 @@ class InterpreterConfig:
     members: int = 1
     text_encoder: str = "default"
     text_model: dict | None = None
+    repair_words: bool = True
 
     def __post_init__(self) -> None:
         self.kind = Kind(self.kind)
@@ -145,6 +152,8 @@ class InterpreterConfig:
         data.pop("memory_inputs", None)  # "visited", the one memory left
         if version < 3:
             data.setdefault("seen_map", False)  # files from before the seen map read the view alone
+        if version < 4:
+            data.setdefault("repair_words", False)  # and before the repair, the words as written
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
@@ -302,6 +311,8 @@ class ConstraintInterpreter(nn.Module):
         # Rebuilt from the vocabulary on load (not in the state dict): hashed mission id -> dense id.
         table = torch.from_numpy(vocabulary.bucket_lookup_table(c.n_buckets))
         self.register_buffer("bucket_table", table, persistent=False)
+        self._repaired_rows: dict[bytes, torch.Tensor | None] = {}
+        self.word_repair = WordRepair(vocabulary.itos[2:]) if c.repair_words else None
 
     @classmethod
     def ensemble(cls, models: list[ConstraintInterpreter]) -> ConstraintInterpreter:
@@ -345,6 +356,17 @@ class ConstraintInterpreter(nn.Module):
         return single.eval()
 
     @property
+    def word_repair(self) -> WordRepair | None:
+        """The reading of unknown words (``None``: words as written), built from the vocabulary, most frequent first;
+        set it to read the texts another way (the ids of missions read before are forgotten)."""
+        return self._word_repair
+
+    @word_repair.setter
+    def word_repair(self, repair: WordRepair | None) -> None:
+        self._word_repair = repair
+        self._repaired_rows.clear()
+
+    @property
     def sequential(self) -> bool:
         return self.kind.is_sequential
 
@@ -360,7 +382,8 @@ class ConstraintInterpreter(nn.Module):
 
     def dense_ids(self, mission) -> torch.Tensor:
         """The text encoders' ids of env mission observations: dense vocabulary ids, or with ``text_encoder="minilm"``
-        the sentence model's wordpiece ids of the mission's words (:func:`~sb3_polco.text.mission_tokens`).
+        the sentence model's wordpiece ids of the mission's words (:func:`~sb3_polco.text.mission_tokens`), unknown
+        words read by :attr:`word_repair` where the mission's words are known to this process.
 
         :param mission: (B, 64) hashed token ids (the ``mission`` observation; 0 = padding)
         :return: (B, L) int64 ids (dense ids: L = 64, unknown words -> ``UNK``)
@@ -369,15 +392,52 @@ class ConstraintInterpreter(nn.Module):
         if mission.numel() and (mission.min() < 0 or mission.max() >= len(self.bucket_table)):
             raise ValueError(f"mission ids must lie in 0..{len(self.bucket_table) - 1} (the env's hashed tokens)")
         if not self.pretrained_text:
-            return self.bucket_table[mission]
+            ids = self.bucket_table[mission]
+            return ids if self.word_repair is None else self._repair_rows(mission, ids)
         texts = []
         for row in mission.cpu().numpy():
             tokens = mission_tokens(row)
             if tokens is None:
                 raise ValueError("the minilm text encoder reads the words of a mission, and this one was not encoded in "
                                  "this process: encode its text with sb3_polco.text.HashingTokenizer first")
-            texts.append(" ".join(tokens))
+            texts.append(" ".join(self._read(tokens)))
         return self._wordpiece_ids(texts)
+
+    def _read(self, tokens) -> list[str]:
+        """The tokens the text encoder reads: with unknown words repaired, at most ``mission_length`` of them."""
+        tokens = list(tokens) if self.word_repair is None else self.word_repair(tokens)
+        return tokens[: self.config.mission_length]
+
+    def _table_ids(self, tokens: list[str]) -> torch.Tensor:
+        """(mission_length,) dense ids of tokens as the env's mission of them reads through the lookup table (a known
+        word that shares a hash bucket with a more frequent one reads as that one, as in Stage 1)."""
+        hashed = torch.zeros(self.config.mission_length, dtype=torch.long, device=self.device)
+        buckets = [bucket_id(t, self.config.n_buckets) for t in tokens]  # at most mission_length: _read
+        hashed[: len(buckets)] = torch.as_tensor(buckets, dtype=torch.long)
+        return self.bucket_table[hashed]
+
+    def _repair_rows(self, mission: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+        """``ids`` with the rows of missions that hold unknown words read from their repaired words (a mission this
+        process did not encode stays as the lookup table reads it: its words are not known here)."""
+        repaired = {}
+        for i, row in enumerate(mission.cpu().numpy()):
+            key = row.tobytes()
+            if key not in self._repaired_rows:
+                tokens = mission_tokens(row)
+                if tokens is None:
+                    continue  # not known yet: PolcoVecEnv makes the missions of other processes known at their reset
+                if len(self._repaired_rows) >= _REPAIR_MEMORY:
+                    self._repaired_rows.clear()
+                read = self._read(tokens)
+                self._repaired_rows[key] = None if read == list(tokens) else self._table_ids(read)
+            if self._repaired_rows[key] is not None:
+                repaired[i] = self._repaired_rows[key]
+        if not repaired:
+            return ids
+        ids = ids.clone()
+        for i, dense in repaired.items():
+            ids[i] = dense
+        return ids
 
     def _wordpiece_ids(self, texts: list[str]) -> torch.Tensor:
         return shared_model().wordpiece_ids(texts).to(self.device)
@@ -386,17 +446,19 @@ class ConstraintInterpreter(nn.Module):
         """The text encoders' ids of a raw text, (1, L), as :meth:`dense_ids` reads the env's mission of it.
 
         Empty text (no words) raises ``ValueError``; text longer than 64 tokens is truncated with a
-        warning; with the default text encoder a text whose words are all unknown to the vocabulary is encoded
-        as ``UNK`` tokens (its vector is then the same for all such texts) and warns.
+        warning; with the default text encoder a text whose words are all unknown to the vocabulary (after
+        :attr:`word_repair`) is encoded as ``UNK`` tokens (its vector is then the same for all such texts) and warns.
 
         :param text: a constraint text
         """
-        ids = self.vocabulary.encode(text, self.config.mission_length)  # also the checks: no words, too long
+        self.vocabulary.encode(text, self.config.mission_length)  # the checks: no words, too long
+        read = self._read(tokenize(text)[: self.config.mission_length])
         if self.pretrained_text:  # the env's tokens of the text, as dense_ids reads a mission
-            return self._wordpiece_ids([" ".join(tokenize(text)[: self.config.mission_length])])
-        if len(tokenize(text)) and not np.any(ids > Vocabulary.UNK):
+            return self._wordpiece_ids([" ".join(read)])
+        ids = self._table_ids(read)
+        if len(read) and not bool((ids > Vocabulary.UNK).any()):
             warnings.warn(f"constraint text has no word known to the interpreter's vocabulary: {text[:60]!r}")
-        return torch.as_tensor(ids, device=self.device)[None]
+        return ids[None]
 
     def text_features(self, ids: torch.Tensor) -> torch.Tensor:
         """(B, text_dim) vectors tiled by the mask module.

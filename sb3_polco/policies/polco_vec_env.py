@@ -214,11 +214,11 @@ class PolcoVecEnv(VecEnvWrapper):
         return env.reset_infos
 
     def _make_missions_known(self, obs: dict, starts: np.ndarray) -> None:
-        """A minilm interpreter reads the words of a mission (:func:`~sb3_polco.text.mission_tokens`), which only the
-        process that encoded it knows: encode here, from the reset infos, the texts of new missions made in another
-        process (a ``SubprocVecEnv``'s workers)."""
+        """A minilm interpreter, and one that repairs unknown words, read the words of a mission
+        (:func:`~sb3_polco.text.mission_tokens`), which only the process that encoded it knows: encode here, from the
+        reset infos, the texts of new missions made in another process (a ``SubprocVecEnv``'s workers)."""
         interpreter = self.tracker.interpreter
-        if interpreter is None or not interpreter.pretrained_text:
+        if interpreter is None or not (interpreter.pretrained_text or interpreter.word_repair is not None):
             return
         unknown = [i for i in np.flatnonzero(starts) if mission_tokens(obs["mission"][i]) is None]
         if unknown:

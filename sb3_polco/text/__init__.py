@@ -1,6 +1,8 @@
-"""Constraint texts: tokenisation, the hashing encoder of the env's observation, vocabularies and text sources."""
+"""Constraint texts: tokenisation, the hashing encoder of the env's observation, vocabularies, the repair of unknown
+words, and text sources."""
 
 from sb3_polco.text.base import SPLITS, TextSource
+from sb3_polco.text.repair import WordRepair
 from sb3_polco.text.sources import (
     ENV_VAR,
     SOURCES,
@@ -36,6 +38,7 @@ __all__ = [
     "TextDataError",
     "TextSource",
     "Vocabulary",
+    "WordRepair",
     "bucket_id",
     "describe_texts",
     "load_constraint_file",

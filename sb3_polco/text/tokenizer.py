@@ -46,6 +46,8 @@ _NUMBER_WORDS = {word: str(n) for n, word in enumerate(_CARDINALS)}
 _ORDINALS = ("third", "fourth", "fifth", "sixth", "seventh", "eighth", "ninth", "tenth")
 _ORDINAL_WORDS = {w: str(n) for n, w in enumerate(_ORDINALS, start=3)}
 _ORDINAL_SUFFIXES = frozenset(("st", "nd", "rd", "th"))
+#: the token an ordinal's number is followed by ("3rd" -> "3", "th"); it is not a word of the text
+ORDINAL_MARK = "th"
 # Multiplicatives are unambiguous counts. "once" is not: "once you touch grass" is a conjunction,
 # which matters for sequential constraints, so it stays a word.
 _MULTIPLICATIVES = {"twice": ("2", "times"), "thrice": ("3", "times")}
@@ -74,6 +76,9 @@ _BARE_NEGATIONS = {
 # "can't" splits as "ca" + "n't", "won't" as "wo" + "n't".
 _IRREGULAR_NT = {"wo": "will", "ca": "can", "sha": "shall", "ai": "is"}
 _CLITICS = {"'m": " am", "'re": " are", "'ve": " have", "'ll": " will", "'d": " would"}
+
+#: the number words :func:`tokenize` writes as digits, and their tokens ("three" -> ("3",), "twice" -> ("2", "times"))
+NUMBER_WORDS: dict[str, tuple[str, ...]] = {**{w: (n,) for w, n in _NUMBER_WORDS.items()}, **_MULTIPLICATIVES}
 
 _APOSTROPHES = re.compile(r"[\u2018\u2019\u02bc`\u00b4]")
 _NT = re.compile(r"\b(\w+)n't\b")
@@ -115,11 +120,11 @@ def tokenize(text: str) -> list[str]:
             if not tokens or tokens[-1] != raw:
                 tokens.append(raw)
         elif raw in _ORDINAL_SUFFIXES and tokens and tokens[-1].isdigit():
-            tokens.append("th")  # "3rd" was split into "3", "rd"
+            tokens.append(ORDINAL_MARK)  # "3rd" was split into "3", "rd"
         elif raw in _NUMBER_WORDS:
             tokens.append(_NUMBER_WORDS[raw])
         elif raw in _ORDINAL_WORDS:
-            tokens += [_ORDINAL_WORDS[raw], "th"]
+            tokens += [_ORDINAL_WORDS[raw], ORDINAL_MARK]
         elif raw in _MULTIPLICATIVES:
             tokens += _MULTIPLICATIVES[raw]
         elif raw in _BARE_NEGATIONS:
@@ -320,6 +325,18 @@ class Vocabulary:
         """
         tokens = _checked_tokens(text)
         return _fit([self.token_id(t) for t in tokens], max_length, text)
+
+    def encode_tokens(self, tokens: Sequence[str], max_length: int = MISSION_LENGTH) -> np.ndarray:
+        """Dense ids of already tokenised text (e.g. :func:`tokenize`, then :class:`~sb3_polco.text.WordRepair`).
+
+        :param tokens: the tokens; those beyond ``max_length`` are dropped
+        :param max_length: output length
+        :return: int64 array of shape ``(max_length,)``, 0-padded
+        """
+        out = np.zeros(max_length, dtype=np.int64)
+        ids = [self.token_id(t) for t in tokens[:max_length]]
+        out[: len(ids)] = ids
+        return out
 
     def bucket_lookup_table(self, n_buckets: int = N_BUCKETS) -> np.ndarray:
         """Table from the env's hash-bucket ids (:class:`HashingTokenizer`) to dense ids.
