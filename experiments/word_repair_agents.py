@@ -25,8 +25,7 @@ GROUPS = {"budgetary": "cost_limit", "lavawall": "cost_limit", "relational": "di
 
 def set_repair(interpreter, on: bool) -> None:
     """Read ``interpreter``'s texts with (``on``) or without the repair, in place."""
-    interpreter.word_repair = WordRepair(interpreter.vocabulary.itos[2:]) if on else None
-    interpreter._repaired_rows.clear()
+    interpreter.word_repair = WordRepair(interpreter.vocabulary.itos[2:]) if on else None  # forgets earlier reads
 
 
 def main() -> None:

@@ -92,7 +92,6 @@ def read_payload(path: str | os.PathLike) -> dict[str, Any]:
     return payload
 
 
-
 def payload_members(payload: dict[str, Any]) -> int:
     """The number of models in the interpreter a :func:`read_payload` dict holds (1 for a single model)."""
     return payload["config"].get("members", 1)
@@ -102,6 +101,7 @@ def recorded_text_source(info: dict[str, Any]) -> str | None:
     """The text source a file's ``info`` names; ensembles pre-trained before their report named it carry it in
     their members' reports."""
     return info.get("text_source") or (info.get("members") or [{}])[0].get("text_source")
+
 
 def load_interpreter(
     path: str | os.PathLike, kind: str | None = None, device: str | torch.device = "cpu"

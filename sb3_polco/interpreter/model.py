@@ -34,8 +34,8 @@ from sb3_polco.interpreter.seen_map import VIEW_IN_WINDOW, empty_map, update_see
 from sb3_polco.interpreter.sentence_model import check_reference, reference, shared_model
 from sb3_polco.interpreter.text_encoder import TEXT_ENCODERS
 from sb3_polco.interpreter.threshold_module import ThresholdModule
-from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, Vocabulary, WordRepair, mission_tokens
-from sb3_polco.text.tokenizer import bucket_id, tokenize
+from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, HashingTokenizer, Vocabulary, WordRepair, mission_tokens
+from sb3_polco.text.tokenizer import tokenize
 
 #: 4: ``repair_words`` recorded (files before it read texts without the repair); 3: ``seen_map`` recorded; 2: only the
 #: adopted variants (one sequential memory, leaky ReLU for relational); 1: any variant
@@ -412,8 +412,8 @@ class ConstraintInterpreter(nn.Module):
         """(mission_length,) dense ids of tokens as the env's mission of them reads through the lookup table (a known
         word that shares a hash bucket with a more frequent one reads as that one, as in Stage 1)."""
         hashed = torch.zeros(self.config.mission_length, dtype=torch.long, device=self.device)
-        buckets = [bucket_id(t, self.config.n_buckets) for t in tokens]  # at most mission_length: _read
-        hashed[: len(buckets)] = torch.as_tensor(buckets, dtype=torch.long)
+        buckets = HashingTokenizer(self.config.mission_length, self.config.n_buckets).token_ids(tokens)  # <= length
+        hashed[: len(buckets)] = torch.from_numpy(buckets)
         return self.bucket_table[hashed]
 
     def _repair_rows(self, mission: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:

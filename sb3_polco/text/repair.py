@@ -29,7 +29,7 @@ from __future__ import annotations
 import string
 from collections.abc import Iterable, Sequence
 
-from sb3_polco.text.tokenizer import NUMBER_WORDS, ORDINAL_MARK, PUNCTUATION
+from sb3_polco.text.tokenizer import NUMBER_WORD_TOKENS, ORDINAL_MARK, PUNCTUATION
 
 #: the shortest unknown word read as a known one a single edit away
 MIN_EDIT_LENGTH = 5
@@ -69,7 +69,7 @@ class WordRepair:
         for token in known:
             self.rank.setdefault(token, len(self.rank))
         # the number words whose digits are known, ranked as their rarest token (rule 3 only)
-        self._numbers = {w: t for w, t in NUMBER_WORDS.items() if all(x in self.rank for x in t)}
+        self._numbers = {w: t for w, t in NUMBER_WORD_TOKENS.items() if all(x in self.rank for x in t)}
         self._number_rank = {w: max(self.rank[x] for x in t) for w, t in self._numbers.items()}
         self._words: dict[str, tuple[str, ...]] = {}
 

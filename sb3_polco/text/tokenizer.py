@@ -78,7 +78,7 @@ _IRREGULAR_NT = {"wo": "will", "ca": "can", "sha": "shall", "ai": "is"}
 _CLITICS = {"'m": " am", "'re": " are", "'ve": " have", "'ll": " will", "'d": " would"}
 
 #: the number words :func:`tokenize` writes as digits, and their tokens ("three" -> ("3",), "twice" -> ("2", "times"))
-NUMBER_WORDS: dict[str, tuple[str, ...]] = {**{w: (n,) for w, n in _NUMBER_WORDS.items()}, **_MULTIPLICATIVES}
+NUMBER_WORD_TOKENS: dict[str, tuple[str, ...]] = {**{w: (n,) for w, n in _NUMBER_WORDS.items()}, **_MULTIPLICATIVES}
 
 _APOSTROPHES = re.compile(r"[\u2018\u2019\u02bc`\u00b4]")
 _NT = re.compile(r"\b(\w+)n't\b")
@@ -325,18 +325,6 @@ class Vocabulary:
         """
         tokens = _checked_tokens(text)
         return _fit([self.token_id(t) for t in tokens], max_length, text)
-
-    def encode_tokens(self, tokens: Sequence[str], max_length: int = MISSION_LENGTH) -> np.ndarray:
-        """Dense ids of already tokenised text (e.g. :func:`tokenize`, then :class:`~sb3_polco.text.WordRepair`).
-
-        :param tokens: the tokens; those beyond ``max_length`` are dropped
-        :param max_length: output length
-        :return: int64 array of shape ``(max_length,)``, 0-padded
-        """
-        out = np.zeros(max_length, dtype=np.int64)
-        ids = [self.token_id(t) for t in tokens[:max_length]]
-        out[: len(ids)] = ids
-        return out
 
     def bucket_lookup_table(self, n_buckets: int = N_BUCKETS) -> np.ndarray:
         """Table from the env's hash-bucket ids (:class:`HashingTokenizer`) to dense ids.
