@@ -12,7 +12,10 @@ texts, by ĥ_C's MSE over the texts (each once).
     python experiments/word_repair.py runs/reproduce/interpreters/budgetary.pt --data-dir ../shared/hazardworld \\
         --maps 1000 --typos 1 --copies 5 --min-edit-lengths 3 4 5 6 --seed 0
 
-``--sets test-texts`` scores each test text that one of the repairs changes on its own maps (``--text-maps``).
+``--sets test-texts`` scores each test text that one of the repairs changes on its own maps (``--text-maps``);
+``--sets paraphrases`` the held-out paraphrase set of ``benchmarks/data/paraphrases``. For a minilm model each repair
+is scored twice: leaving the sentence model's whole-wordpiece words as they are (``repair_spares_wordpieces``, the
+default) and repairing every word the vocabulary lacks.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import json
 import re
 import string
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -37,7 +41,8 @@ from sb3_polco.text.repair import MIN_EDIT_LENGTH
 
 _WORD = re.compile(r"[A-Za-z]{3,}")
 ERRORS = ("delete", "insert", "replace", "swap", "join")
-SETS = ("validation", "typos", "test", "test-texts")
+SETS = ("validation", "typos", "test", "test-texts", "paraphrases")
+PARAPHRASES = Path(__file__).resolve().parents[1] / "benchmarks" / "data" / "paraphrases"
 
 
 def add_typo(text: str, rng: np.random.Generator) -> str:
@@ -64,14 +69,15 @@ def add_typo(text: str, rng: np.random.Generator) -> str:
     return text[:j] + text[j + 1] + text[j] + text[j + 2 :]
 
 
-def with_repair(model: ConstraintInterpreter, min_edit_length: int | None) -> ConstraintInterpreter:
+def with_repair(model: ConstraintInterpreter, min_edit_length: int | None, spares: bool = True) -> ConstraintInterpreter:
     """A copy of ``model`` that reads unknown words with the repair (its one-edit rule from ``min_edit_length``
-    letters on), or without it (``None``)."""
+    letters on; with ``spares``, a minilm model's whole-wordpiece words left as they are), or without it (``None``)."""
     on = min_edit_length is not None
-    copy = ConstraintInterpreter(dataclasses.replace(model.config, repair_words=on), model.vocabulary)
+    config = dataclasses.replace(model.config, repair_words=on, repair_spares_wordpieces=spares)
+    copy = ConstraintInterpreter(config, model.vocabulary)
     copy.load_state_dict(model.state_dict())
     if on:
-        copy.word_repair = WordRepair(model.vocabulary.itos[2:], min_edit_length=min_edit_length)
+        copy.word_repair = copy.make_word_repair(min_edit_length)
     return copy.eval()
 
 
@@ -137,9 +143,14 @@ def main() -> None:
     sets = {"validation": val, typo_name: DictTextSource(kind, typo_texts, "train")}
     test = make_text_source(kind, "test", data_dir=args.data_dir)
     sets["test"] = test
-    chosen = {"validation": "validation", typo_name: "typos", "test": "test"}
+    sets["paraphrases"] = DictTextSource(kind, json.loads((PARAPHRASES / f"{kind}.json").read_text()), "test")
+    chosen = {"validation": "validation", typo_name: "typos", "test": "test", "paraphrases": "paraphrases"}
     sets = {name: source for name, source in sets.items() if chosen[name] in args.sets}
-    variants = {"repair off": None, **{f"repair on, one edit from {m} letters": m for m in args.min_edit_lengths}}
+    variants = {"repair off": (None, True),
+                **{f"repair on, one edit from {m} letters": (m, True) for m in args.min_edit_lengths}}
+    if model.pretrained_text:  # the sentence model's whole-wordpiece words left alone (the default) or repaired too
+        variants.update({f"repair on, one edit from {m} letters, every unknown word": (m, False)
+                         for m in args.min_edit_lengths})
     if "test-texts" in args.sets:
         repairs = [with_repair(model, m).word_repair for m in args.min_edit_lengths]
         for key in test.keys:
@@ -150,9 +161,9 @@ def main() -> None:
     for name, source in sets.items():
         row = {}
         maps = args.text_maps if name.startswith("test text") else args.maps
-        for variant, min_edit_length in variants.items():
+        for variant, (min_edit_length, spares) in variants.items():
             start = time.perf_counter()
-            copy = with_repair(model, min_edit_length)
+            copy = with_repair(model, min_edit_length, spares)
             metrics = evaluate_interpreter(copy, kind, source, n_maps=maps, seed=args.seed)
             row[variant] = {k: round(float(metrics[k]), 4) for k in ("acc", "auc", "mse")}
             if kind == "budgetary":

@@ -18,14 +18,14 @@ import torch
 
 from sb3_polco.cli.training import load_model
 from sb3_polco.evaluation import evaluate_vec, summarize
-from sb3_polco.text import WordRepair, tokenize
+from sb3_polco.text import tokenize
 
 GROUPS = {"budgetary": "cost_limit", "lavawall": "cost_limit", "relational": "distance", "sequential": "key"}
 
 
 def set_repair(interpreter, on: bool) -> None:
     """Read ``interpreter``'s texts with (``on``) or without the repair, in place."""
-    interpreter.word_repair = WordRepair(interpreter.vocabulary.itos[2:]) if on else None  # forgets earlier reads
+    interpreter.word_repair = interpreter.make_word_repair() if on else None  # forgets earlier reads
 
 
 def main() -> None:
@@ -43,7 +43,7 @@ def main() -> None:
     for path, seed in zip(args.model, args.seed):
         model = load_model("pcpo", path, kind=args.kind)
         interpreter = model.policy.interpreter
-        repair = WordRepair(interpreter.vocabulary.itos[2:])
+        repair = interpreter.make_word_repair()
         row = {"model": path, "seed": seed}
         for on in (False, True):
             set_repair(interpreter, on)

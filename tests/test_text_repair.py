@@ -90,6 +90,15 @@ def test_a_space_slipped_by_one_letter_is_put_back():
     assert _read("stay a way from water") == "stay a way from water"
 
 
+def test_readable_words_are_left_as_they_are_and_never_the_reading_of_another():
+    known = ["through", "in", "to", "on", "water", "a"]
+    assert WordRepair(known)(["though", "into"]) == ["through", "in", "to"]
+    spared = WordRepair(known, readable=["though", "into", "o", "grass"])
+    assert spared(["though", "into"]) == ["though", "into"]
+    assert spared.word("agrass") == ("agrass",)  # a split gives known words only, not readable ones
+    assert spared(["o", "nwater"]) == ["on", "water"]  # two unknown neighbours still join into known words
+
+
 def test_single_edits_are_the_four_kinds_of_typo():
     edits = single_edits("ab")
     assert {"a", "b", "ba", "xab", "axb", "abx", "xb", "ax"} <= edits
@@ -135,6 +144,16 @@ def test_the_setting_is_saved_and_files_from_before_it_read_words_as_written(tmp
     assert InterpreterConfig.from_dict(older).repair_words is False
 
 
+def test_files_from_before_the_wordpiece_rule_repair_every_unknown_word():
+    assert InterpreterConfig("relational").repair_spares_wordpieces
+    older = InterpreterConfig("relational").to_dict()
+    older.pop("repair_spares_wordpieces")
+    older["version"] = 4
+    config = InterpreterConfig.from_dict(older)
+    assert config.repair_words is True and config.repair_spares_wordpieces is False
+    assert InterpreterConfig.from_dict(InterpreterConfig("relational").to_dict()).repair_spares_wordpieces
+
+
 @pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
 def test_the_sentence_model_reads_the_repaired_words():
     tokenizer = HashingTokenizer()
@@ -144,6 +163,22 @@ def test_the_sentence_model_reads_the_repaired_words():
     torch.testing.assert_close(ids[0], ids[1])
     off = _model(repair_words=False, text_encoder="minilm")
     assert not torch.equal(*off.dense_ids(np.stack([tokenizer.encode(typo), tokenizer.encode(right)])))
+
+
+@pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
+def test_the_sentence_model_reads_its_own_words_as_written():
+    """"cells" is one wordpiece of the sentence model but not a word of TEXTS: the minilm interpreter reads it as it
+    is, where the default one (which would read it as UNK) reads "cell"; a typo is repaired by both."""
+    from sb3_polco.interpreter.sentence_model import shared_model
+
+    assert "cells" in shared_model().whole_words and "agrass" not in shared_model().whole_words
+    tokens = tokenize("Keep away from the cells of agrass")
+    assert _model()._read(tokens) == tokenize("Keep away from the cell of a grass")
+    assert _model(text_encoder="minilm")._read(tokens) == tokenize("Keep away from the cells of a grass")
+    torch.manual_seed(0)
+    config = InterpreterConfig("relational", text_encoder="minilm", repair_spares_wordpieces=False)
+    every_word = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()  # a file of config version 4
+    assert every_word._read(tokens) == tokenize("Keep away from the cell of a grass")
 
 
 def _colliding_words(n_buckets: int = 64) -> tuple[str, str]:

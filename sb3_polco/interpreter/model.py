@@ -35,11 +35,13 @@ from sb3_polco.interpreter.sentence_model import check_reference, reference, sha
 from sb3_polco.interpreter.text_encoder import TEXT_ENCODERS
 from sb3_polco.interpreter.threshold_module import ThresholdModule
 from sb3_polco.text import MISSION_LENGTH, N_BUCKETS, HashingTokenizer, Vocabulary, WordRepair, mission_tokens
+from sb3_polco.text.repair import MIN_EDIT_LENGTH
 from sb3_polco.text.tokenizer import tokenize
 
-#: 4: ``repair_words`` recorded (files before it read texts without the repair); 3: ``seen_map`` recorded; 2: only the
-#: adopted variants (one sequential memory, leaky ReLU for relational); 1: any variant
-CONFIG_VERSION = 4
+#: 5: ``repair_spares_wordpieces`` recorded (files before it repair every unknown word); 4: ``repair_words`` recorded
+#: (files before it read texts without the repair); 3: ``seen_map`` recorded; 2: only the adopted variants (one
+#: sequential memory, leaky ReLU for relational); 1: any variant
+CONFIG_VERSION = 5
 #: missions whose repaired ids an interpreter remembers before it forgets them all
 _REPAIR_MEMORY = 50_000
 
@@ -87,6 +89,10 @@ class InterpreterConfig:
     :param repair_words: read each word unknown to the vocabulary as the known word(s) it most likely is (a typo,
         words run together; :class:`~sb3_polco.text.WordRepair`) before the text encoder sees it; files made before
         the option existed read without it
+    :param repair_spares_wordpieces: ``text_encoder="minilm"``: the repair leaves alone the words the sentence
+        model reads as one wordpiece though no train text has them ("though", "puddle"; it splits and edits only
+        words it would read as pieces, "agrass", "squres"); files made before the option repair them too. No
+        effect with the default encoder, which reads only the vocabulary's words
     """
 
     kind: str
@@ -110,6 +116,7 @@ class InterpreterConfig:
     text_encoder: str = "default"
     text_model: dict | None = None
     repair_words: bool = True
+    repair_spares_wordpieces: bool = True
 
     def __post_init__(self) -> None:
         self.kind = Kind(self.kind)
@@ -154,6 +161,8 @@ class InterpreterConfig:
             data.setdefault("seen_map", False)  # files from before the seen map read the view alone
         if version < 4:
             data.setdefault("repair_words", False)  # and before the repair, the words as written
+        if version < 5:
+            data.setdefault("repair_spares_wordpieces", False)  # the first repair changed every unknown word
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
@@ -312,7 +321,7 @@ class ConstraintInterpreter(nn.Module):
         table = torch.from_numpy(vocabulary.bucket_lookup_table(c.n_buckets))
         self.register_buffer("bucket_table", table, persistent=False)
         self._repaired_rows: dict[bytes, torch.Tensor | None] = {}
-        self.word_repair = WordRepair(vocabulary.itos[2:]) if c.repair_words else None
+        self.word_repair = self.make_word_repair() if c.repair_words else None
 
     @classmethod
     def ensemble(cls, models: list[ConstraintInterpreter]) -> ConstraintInterpreter:
@@ -354,6 +363,17 @@ class ConstraintInterpreter(nn.Module):
         single.mask_module.load_state_dict(self.mask_module.members[index].state_dict())
         single.threshold_module.load_state_dict(self.threshold_module.members[index].state_dict())
         return single.eval()
+
+    def make_word_repair(self, min_edit_length: int = MIN_EDIT_LENGTH) -> WordRepair:
+        """The reading of unknown words this interpreter's config asks for: the vocabulary's words as the known ones,
+        most frequent first, and with ``repair_spares_wordpieces`` the sentence model's whole-wordpiece words as
+        readable.
+
+        :param min_edit_length: the shortest unknown word read as a known one a single edit away
+        """
+        c = self.config
+        readable = shared_model().whole_words if self.pretrained_text and c.repair_spares_wordpieces else ()
+        return WordRepair(self.vocabulary.itos[2:], min_edit_length=min_edit_length, readable=readable)
 
     @property
     def word_repair(self) -> WordRepair | None:

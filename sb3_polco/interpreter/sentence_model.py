@@ -88,6 +88,8 @@ class FrozenSentenceModel:
         for parameter in self.model.parameters():
             parameter.requires_grad_(False)
         self.tokenizer = self.model.tokenizer
+        #: the words the model reads as one wordpiece (lower-case letters only; no "##" continuation pieces)
+        self.whole_words = frozenset(w for w in self.tokenizer.get_vocab() if w.isascii() and w.isalpha() and w.islower())
         self._ids: dict[str, torch.Tensor] = {}
         self._features: dict[bytes, torch.Tensor] = {}
 

@@ -22,6 +22,11 @@ Rule 3 also reads a misspelt number word as its number when the vocabulary holds
 which the tokeniser writes ``3``); rules 1 and 2 join and split known words only, so that no number appears out of
 a word ("anyone" is not "any 1"). Anything else stays as it was (the encoder reads it as unknown, as without the
 repair).
+
+A text encoder that reads more words than the lexicon holds (the sentence model reads "though", "puddle" or
+"magma", none of which a train text has) names them ``readable``: rules 2 and 3 leave a readable word as it is
+(without it they read "though" as "through" and "paces" as "spaces"). Rule 1 still joins two unknown neighbours
+into known words: that the joined letters are known words is the stronger evidence ("o nwater").
 """
 
 from __future__ import annotations
@@ -58,12 +63,16 @@ class WordRepair:
 
     :param known: the known tokens, most frequent first (e.g. an interpreter's vocabulary)
     :param min_edit_length: the shortest unknown word that rule 3 (one edit) may change
+    :param readable: words the text encoder reads as they are although ``known`` lacks them; rules 2 and 3 leave
+        them alone, and no repair gives one
     """
 
-    def __init__(self, known: Iterable[str], min_edit_length: int = MIN_EDIT_LENGTH) -> None:
+    def __init__(self, known: Iterable[str], min_edit_length: int = MIN_EDIT_LENGTH,
+                 readable: Iterable[str] = ()) -> None:
         if min_edit_length < 1:
             raise ValueError(f"min_edit_length must be >= 1, got {min_edit_length}")
         self.min_edit_length = min_edit_length
+        self.readable = frozenset(readable)
         #: known token -> frequency rank (0: the most frequent)
         self.rank: dict[str, int] = {}
         for token in known:
@@ -98,11 +107,12 @@ class WordRepair:
         return self._numbers.get(best, (best,))
 
     def word(self, word: str) -> tuple[str, ...]:
-        """The reading of one token: itself if known (or a number or mark), else by rules 2 and 3, else itself.
+        """The reading of one token: itself if known or readable (or a number or mark), else by rules 2 and 3, else
+        itself.
 
         :param word: a token from :func:`~sb3_polco.text.tokenize`
         """
-        if word in self.rank or not _is_word(word):
+        if word in self.rank or word in self.readable or not _is_word(word):
             return (word,)
         found = self._words.get(word)
         if found is None:
@@ -141,4 +151,5 @@ class WordRepair:
         return _is_word(token) and token not in self.rank
 
     def __repr__(self) -> str:
-        return f"WordRepair({len(self.rank)} known words, min_edit_length={self.min_edit_length})"
+        readable = f", {len(self.readable)} readable words" if self.readable else ""
+        return f"WordRepair({len(self.rank)} known words{readable}, min_edit_length={self.min_edit_length})"
