@@ -120,7 +120,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the typos and of the maps")
     parser.add_argument("--sets", nargs="+", choices=SETS, default=list(SETS[:3]),
                         help="what to score: the validation texts as written, with typos, the test split, and each "
-                             "test text that a repair changes, alone (on --text-maps maps)")
+                             "test text that a repair changes, alone (on --text-maps maps), the paraphrase set")
     parser.add_argument("--text-maps", type=int, default=100, help="maps per test text for --sets test-texts")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -152,7 +152,7 @@ def main() -> None:
         variants.update({f"repair on, one edit from {m} letters, every unknown word": (m, False)
                          for m in args.min_edit_lengths})
     if "test-texts" in args.sets:
-        repairs = [with_repair(model, m).word_repair for m in args.min_edit_lengths]
+        repairs = [with_repair(model, m, spares).word_repair for m, spares in variants.values() if m is not None]
         for key in test.keys:
             for text in test.texts(key):
                 if any(repair(tokenize(text)) != tokenize(text) for repair in repairs):

@@ -97,6 +97,7 @@ def test_readable_words_are_left_as_they_are_and_never_the_reading_of_another():
     assert spared(["though", "into"]) == ["though", "into"]
     assert spared.word("agrass") == ("agrass",)  # a split gives known words only, not readable ones
     assert spared(["o", "nwater"]) == ["on", "water"]  # two unknown neighbours still join into known words
+    assert WordRepair(["walls"], readable=["wells"]).word("wellz") == ("wellz",)  # nor an edit
 
 
 def test_single_edits_are_the_four_kinds_of_typo():
@@ -154,6 +155,16 @@ def test_files_from_before_the_wordpiece_rule_repair_every_unknown_word():
     assert InterpreterConfig.from_dict(InterpreterConfig("relational").to_dict()).repair_spares_wordpieces
 
 
+def test_the_default_encoder_has_no_readable_words_and_needs_no_sentence_model(monkeypatch):
+    import sb3_polco.interpreter.model as model_module
+
+    def no_sentence_model():
+        raise AssertionError("the default encoder's repair loaded the sentence model")
+
+    monkeypatch.setattr(model_module, "shared_model", no_sentence_model)
+    assert _model().word_repair.readable == frozenset()
+
+
 @pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
 def test_the_sentence_model_reads_the_repaired_words():
     tokenizer = HashingTokenizer()
@@ -177,8 +188,33 @@ def test_the_sentence_model_reads_its_own_words_as_written():
     assert _model(text_encoder="minilm")._read(tokens) == tokenize("Keep away from the cells of a grass")
     torch.manual_seed(0)
     config = InterpreterConfig("relational", text_encoder="minilm", repair_spares_wordpieces=False)
-    every_word = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()  # a file of config version 4
+    every_word = ConstraintInterpreter(config, Vocabulary.build(TEXTS)).eval()  # as a file of config version 4
     assert every_word._read(tokens) == tokenize("Keep away from the cell of a grass")
+
+
+@pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
+def test_building_a_minilm_interpreter_leaves_the_sentence_model_unloaded(monkeypatch):
+    """Its repair asks the sentence model for its words on first use, not when a file is loaded."""
+    import sb3_polco.interpreter.model as model_module
+
+    def no_sentence_model():
+        raise RuntimeError("sentence model loaded")
+
+    monkeypatch.setattr(model_module, "shared_model", no_sentence_model)
+    model = _model(text_encoder="minilm")
+    with pytest.raises(RuntimeError, match="sentence model loaded"):
+        _ = model.word_repair
+
+
+@pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
+def test_a_minilm_file_keeps_its_way_of_repairing(tmp_path):
+    for spares in (True, False):
+        torch.manual_seed(0)
+        config = InterpreterConfig("relational", text_encoder="minilm", repair_spares_wordpieces=spares)
+        path = save_interpreter(ConstraintInterpreter(config, Vocabulary.build(TEXTS)), tmp_path / f"{spares}.pt")
+        loaded = load_interpreter(path)
+        assert loaded.config.repair_spares_wordpieces is spares
+        assert ("cells" in loaded.word_repair.readable) is spares
 
 
 def _colliding_words(n_buckets: int = 64) -> tuple[str, str]:

@@ -89,10 +89,11 @@ class InterpreterConfig:
     :param repair_words: read each word unknown to the vocabulary as the known word(s) it most likely is (a typo,
         words run together; :class:`~sb3_polco.text.WordRepair`) before the text encoder sees it; files made before
         the option existed read without it
-    :param repair_spares_wordpieces: ``text_encoder="minilm"``: the repair leaves alone the words the sentence
-        model reads as one wordpiece though no train text has them ("though", "puddle"; it splits and edits only
-        words it would read as pieces, "agrass", "squres"); files made before the option repair them too. No
-        effect with the default encoder, which reads only the vocabulary's words
+    :param repair_spares_wordpieces: ``text_encoder="minilm"``: the repair does not split or edit the words the
+        sentence model reads as one wordpiece though no train text has them ("though", "puddle"; only words it
+        would read as pieces, "agrass", "squres"; two unknown neighbours may still be joined into known words);
+        files made before the option repair them too. No effect with the default encoder, which reads only the
+        vocabulary's words
     """
 
     kind: str
@@ -321,7 +322,9 @@ class ConstraintInterpreter(nn.Module):
         table = torch.from_numpy(vocabulary.bucket_lookup_table(c.n_buckets))
         self.register_buffer("bucket_table", table, persistent=False)
         self._repaired_rows: dict[bytes, torch.Tensor | None] = {}
-        self.word_repair = self.make_word_repair() if c.repair_words else None
+        self.word_repair = None
+        # Built on first use: a minilm repair asks the sentence model for its words, which loading a file need not.
+        self._repair_pending = c.repair_words
 
     @classmethod
     def ensemble(cls, models: list[ConstraintInterpreter]) -> ConstraintInterpreter:
@@ -379,11 +382,14 @@ class ConstraintInterpreter(nn.Module):
     def word_repair(self) -> WordRepair | None:
         """The reading of unknown words (``None``: words as written), built from the vocabulary, most frequent first;
         set it to read the texts another way (the ids of missions read before are forgotten)."""
+        if self._repair_pending:
+            self.word_repair = self.make_word_repair()
         return self._word_repair
 
     @word_repair.setter
     def word_repair(self, repair: WordRepair | None) -> None:
         self._word_repair = repair
+        self._repair_pending = False
         self._repaired_rows.clear()
 
     @property
