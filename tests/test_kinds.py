@@ -136,6 +136,32 @@ def test_a_cached_interpreter_of_other_settings_is_not_reused(budgetary_run, tmp
     assert cached.read_bytes() == before
 
 
+def test_a_cached_interpreter_of_an_older_config_version_is_pre_trained_again(budgetary_run, tmp_path, capsys):
+    """A file from before a config default changed (here: a version-4 file, which repairs every unknown word) has
+    the same Stage-1 settings but reads otherwise; it is not reused as if it were current."""
+    import torch
+
+    from sb3_polco.interpreter.io import load_interpreter
+    from sb3_polco.interpreter.model import CONFIG_VERSION
+
+    out = tmp_path / "run"
+    out.mkdir()
+    cached = out / "interpreter.pt"
+    payload = torch.load(budgetary_run / "interpreter.pt", weights_only=True)
+    payload["config"]["version"] = 4
+    del payload["config"]["repair_spares_wordpieces"]
+    torch.save(payload, cached)
+    before = cached.read_bytes()
+    args = ["train", "--timesteps", "32", "--n-envs", "2", "--eval-episodes", "2", "--out", str(out), *SYNTHETIC,
+            "--hyperparams", "n_steps:16", "batch_size:32", "--pretrain-trajectories", "8"]
+    assert main(args) == 2
+    assert f"config version 4 instead of {CONFIG_VERSION}" in capsys.readouterr().err
+    assert cached.read_bytes() == before and not (out / "model.zip").exists()
+    assert main([*args, "--overwrite"]) == 0
+    assert "pre-training again" in capsys.readouterr().err
+    assert load_interpreter(cached).config.to_dict()["version"] == CONFIG_VERSION
+
+
 def test_evaluating_on_other_texts_than_the_training_ones_warns(budgetary_run, data_dir, capsys):
     model = load_model("pcpo", budgetary_run / "model.zip")
     assert model.env_texts == "synthetic"

@@ -366,7 +366,8 @@ def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
 
 def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed, text
-    source, text encoder and members ("" when it matches)."""
+    source, text encoder, members and every other field of the model config, its version included, so that a file
+    made before a default changed is pre-trained again ("" when it matches)."""
     from sb3_polco.interpreter.io import payload_members, read_payload, recorded_text_source
     from sb3_polco.text import make_text_source
 
@@ -380,6 +381,9 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
               ("texts", recorded_text_source(info), source),
               ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder),
               ("members", payload_members(payload), settings.pretrain_members)]
+    recorded_config, wanted_config = payload["config"], wanted.resolved().config.to_dict()
+    checks += [(f"config {name}", recorded_config.get(name), wanted_config[name]) for name in wanted_config
+               if name not in ("kind", "text_encoder", "members")]
     return ", ".join(f"{name} {had} instead of {want}" for name, had, want in checks if had != want)
 
 
