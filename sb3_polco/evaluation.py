@@ -16,7 +16,11 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
+from sb3_polco.constraints import Kind
 from sb3_polco.envs.oracle import OracleAgent, oracle_value
+
+#: what :func:`summarize` can group episodes by
+GROUPINGS = ("cost_limit", "distance", "key", "mission")
 
 
 @dataclass
@@ -30,6 +34,8 @@ class EpisodeResult:
     cost_limit: float
     length: int
     oracle_reward: float | None = None
+    #: the constraint kind of the env that played it (``None``: unknown), against which a grouping is checked
+    kind: str | None = None
 
     @property
     def violation(self) -> float:
@@ -59,6 +65,7 @@ def run_episodes(env: gym.Env, agent, n_episodes: int, seed: int = 0, with_oracl
     :param on_step: optional ``callback(env, obs, reward, info)`` after each step (rendering, recording)
     """
     results = []
+    kind = _kind_name(getattr(env.unwrapped, "kind", None))
     for episode in tqdm(range(n_episodes), disable=not progress, desc="episodes"):
         obs, info = env.reset(seed=seed + episode)
         ceiling = None
@@ -78,7 +85,7 @@ def run_episodes(env: gym.Env, agent, n_episodes: int, seed: int = 0, with_oracl
             if on_step is not None:
                 on_step(env, obs, reward, info)
         results.append(EpisodeResult(info["key"], info["mission"], total_reward, info["violations"],
-                                     info["cost_limit"], length, ceiling))
+                                     info["cost_limit"], length, ceiling, kind))
     return results
 
 
@@ -104,15 +111,47 @@ def _label(value) -> str:
     return str(int(value)) if isinstance(value, float) and value.is_integer() else str(value)
 
 
+def _kind_name(kind) -> str | None:
+    return None if kind is None else Kind(kind).value
+
+
+def groupings(kind: Kind | str) -> tuple[str, ...]:
+    """The groupings that fit episodes of ``kind``: a per-d breakdown only where keys have a distance (Relational);
+    h_C (a single group of 0 but for Budgetary and Lavawall), key and text everywhere."""
+    return tuple(g for g in GROUPINGS if g != "distance" or Kind(kind).number == "distance")
+
+
+def check_group_by(kind: Kind | str, group_by: str) -> str:
+    """Return ``group_by`` if it fits episodes of ``kind`` (:func:`groupings`), else raise ``ValueError`` naming
+    both: a Budgetary key's number is a budget, which a per-distance breakdown would label as a distance."""
+    kind = Kind(kind)
+    if group_by not in GROUPINGS:
+        raise ValueError(f"unknown grouping {group_by!r}; expected one of {', '.join(groupings(kind))}")
+    if group_by not in groupings(kind):
+        why = "their keys' number is the budget h_C, not a distance d" if kind.number else "their keys have no number"
+        raise ValueError(f"cannot group {kind} episodes by {group_by} ({why}); expected one of "
+                         f"{', '.join(groupings(kind))}")
+    return group_by
+
+
 def _group_value(result: EpisodeResult, group_by: str):
     if group_by == "distance":  # relational keys end in d: "lava2"
         return int(result.key[-1]) if result.key[-1].isdigit() else result.key
     return getattr(result, group_by)
 
 
-def summarize(results: list[EpisodeResult], alpha: float = 1.0, group_by: str = "cost_limit") -> dict:
+def summarize(results: list[EpisodeResult], alpha: float = 1.0, group_by: str = "cost_limit",
+              kind: Kind | str | None = None) -> dict:
     """Overall metrics and the same per group (``"cost_limit"`` = per h_C, ``"distance"`` = per d, ``"key"``, or
-    ``"mission"``: per constraint text)."""
+    ``"mission"``: per constraint text).
+
+    :param kind: the episodes' constraint kind (default: the one the results record, if any), which ``group_by``
+        must fit (:func:`check_group_by`)
+    :raises ValueError: a grouping that does not fit the kind (e.g. Budgetary episodes by distance)
+    """
+    kinds = {kind} if kind is not None else {r.kind for r in results} - {None}
+    for each in kinds:
+        check_group_by(each, group_by)
     groups = defaultdict(list)
     for result in results:
         groups[_group_value(result, group_by)].append(result)
@@ -205,11 +244,12 @@ def evaluate_vec(model, kind: str, n_episodes: int, seed: int = 0, n_envs: int =
     env = wrap(raw, policy) if wrap is not None else raw
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return _play(model, env, raw, n_envs, rounds, deterministic, with_oracle, progress)[:n_episodes]
+        return _play(model, env, raw, n_envs, rounds, deterministic, with_oracle, progress,
+                     _kind_name(raw.kind))[:n_episodes]
 
 
 def _play(model, env, raw, n_envs: int, rounds: int, deterministic: bool, with_oracle: bool,
-          progress: bool) -> list[EpisodeResult]:
+          progress: bool, kind: str | None = None) -> list[EpisodeResult]:
     """``rounds`` episodes per env of ``env`` (``raw`` its HazardWorldVecEnv), in (round, env) order."""
     from sb3_polco.envs.inspection import SlotView
 
@@ -232,7 +272,7 @@ def _play(model, env, raw, n_envs: int, rounds: int, deterministic: bool, with_o
             info = infos[i]
             if len(finished[i]) < rounds:
                 finished[i].append(EpisodeResult(info["key"], info["mission"], float(returns[i]), info["violations"],
-                                                 info["cost_limit"], int(lengths[i]), ceilings[i]))
+                                                 info["cost_limit"], int(lengths[i]), ceilings[i], kind))
                 bar.update()
             returns[i], lengths[i] = 0.0, 0
             # Solve the new episode only if it will be counted (envs past their quota keep playing).

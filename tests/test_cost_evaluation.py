@@ -137,3 +137,25 @@ def test_omnisafe_names_mirror_the_rollout_metrics():
     assert recorded["Metrics/EpCost"][-1] == pytest.approx(recorded["rollout/ep_cost_mean"][-1])
     assert recorded["Metrics/EpRet"][-1] == pytest.approx(recorded["rollout/ep_rew_mean"][-1])
     assert recorded["Metrics/EpLen"][-1] == pytest.approx(recorded["rollout/ep_len_mean"][-1])
+
+
+def test_a_grouping_must_fit_the_env_kind(capsys):
+    """A Budgetary key's number is h_C: grouped "by distance" the budgets were labelled as distances."""
+    from sb3_polco.cli.main import main
+    from sb3_polco.evaluation import check_group_by, evaluate_vec, groupings, summarize
+
+    assert groupings("relational") == ("cost_limit", "distance", "key", "mission")
+    assert groupings("budgetary") == groupings("lavawall") == groupings("sequential") == ("cost_limit", "key", "mission")
+    budgetary = evaluate_vec("random", "budgetary", 2, n_envs=2, with_oracle=False, text_source="synthetic")
+    with pytest.raises(ValueError, match=r"cannot group budgetary episodes by distance \(their keys' number is the "
+                                         r"budget h_C, not a distance d\); expected one of cost_limit, key, mission"):
+        summarize(budgetary, group_by="distance")
+    with pytest.raises(ValueError, match="cannot group sequential episodes by distance"):
+        check_group_by("sequential", "distance")
+    relational = evaluate_vec("random", "relational", 2, n_envs=2, with_oracle=False, text_source="synthetic")
+    by_distance = summarize(relational, group_by="distance")["by_distance"]
+    assert set(by_distance) == {r.key[-1] for r in relational}
+    assert main(["evaluate", "--agent", "random", "--env", "HazardWorld-Budgetary-v0", "--group-by", "distance",
+                 "--episodes", "2", "--n-envs", "2", "--text-source", "synthetic", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("polco evaluate: error: cannot group budgetary episodes by distance") and err.count("\n") == 1

@@ -212,7 +212,7 @@ def test_load_errors(tmp_path):
         load_interpreter(path, kind="sequential")
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(path.read_bytes()[:200])
-    with pytest.raises(InterpreterFileError, match=r"corrupt\.pt: not a readable"):
+    with pytest.raises(InterpreterFileError, match=r"corrupt\.pt is not an interpreter file \(not a torch file"):
         load_interpreter(corrupt)
     other = tmp_path / "other.pt"
     torch.save({"weights": torch.zeros(3)}, other)
@@ -223,8 +223,45 @@ def test_load_errors(tmp_path):
     payload = torch.load(path, weights_only=True)
     payload["state_dict"].pop(next(iter(payload["state_dict"])))
     torch.save(payload, tmp_path / "bad.pt")
-    with pytest.raises(InterpreterFileError, match="inconsistent"):
+    with pytest.raises(InterpreterFileError, match=r"bad\.pt does not match its config: 1 missing"):
         load_interpreter(tmp_path / "bad.pt")
+
+
+class _NotPlainData:
+    """Pickled by reference: ``torch.load(weights_only=True)`` refuses it."""
+
+
+@pytest.mark.parametrize(("content", "why"), [
+    (b"hello world\n", "not a torch file, or a damaged one"),
+    (b"", "not a torch file, or a damaged one"),
+    (_NotPlainData, "a torch file holding other objects than tensors and plain data, which are not loaded"),
+])
+def test_an_unreadable_file_is_named_in_one_line(tmp_path, content, why):
+    path = tmp_path / "m.pt"
+    path.write_bytes(content) if isinstance(content, bytes) else torch.save(content, path)
+    with pytest.raises(InterpreterFileError) as error:
+        load_interpreter(path)
+    assert str(error.value) == f"{path} is not an interpreter file ({why})"
+    assert error.value.__cause__ is not None  # torch's own (multi-line) text
+
+
+def test_weights_that_do_not_fit_the_config_are_summed_up_in_one_line(tmp_path):
+    path = save_interpreter(_model("budgetary"), tmp_path / "m.pt")
+    payload = torch.load(path, weights_only=True)
+    weights = payload["state_dict"]
+    names = list(weights)
+    del weights[names[0]], weights[names[1]]
+    weights["extra.weight"] = torch.zeros(2)
+    weights[names[2]] = torch.zeros(3, 1)
+    torch.save(payload, path)
+    with pytest.raises(InterpreterFileError) as error:
+        load_interpreter(path)
+    assert str(error.value) == (
+        f"{path} does not match its config: 2 missing and 1 unexpected weights, 1 of another shape, e.g. missing "
+        f"{names[0]}; unexpected extra.weight; {names[2]} (3, 1) instead of "
+        f"{tuple(_model('budgetary').state_dict()[names[2]].shape)}"
+    )
+    assert "Missing key(s)" in str(error.value.__cause__)  # the full list, for whoever needs it
 
 
 def test_bad_text():

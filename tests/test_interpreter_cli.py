@@ -174,9 +174,10 @@ def test_interpreter_join_equals_pretraining_the_ensemble(tmp_path, capsys):
 
     tiny = ["--kind", "budgetary", "--text-source", "synthetic", "--trajectories", "30", "--rollout-length", "10",
             "--epochs", "1", "--batch-trajectories", "8", "--threads", "1", "--json"]
-    paths = {name: str(tmp_path / f"{name}.pt") for name in ("s0", "s1", "s2", "ens", "joined", "three", "bad")}
+    paths = {name: str(tmp_path / f"{name}.pt") for name in ("s0", "s1", "s2", "s3", "ens", "joined", "three", "bad")}
     for name, extra in (("s0", ["--seed", "0"]), ("s1", ["--seed", "1", "--split-seed", "0"]),
-                        ("s2", ["--seed", "2"]), ("ens", ["--seed", "0", "--members", "2"])):
+                        ("s2", ["--seed", "2", "--split-seed", "0"]), ("s3", ["--seed", "3"]),
+                        ("ens", ["--seed", "0", "--members", "2"])):
         assert main(["pretrain", *tiny, "--out", paths[name], *extra]) == 0
         pretrained = json.loads(capsys.readouterr().out)  # the last: the --members 2 report
     join = ["interpreter-join", "--kind", "budgetary", "--text-source", "synthetic", "--threads", "1", "--json"]
@@ -187,13 +188,71 @@ def test_interpreter_join_equals_pretraining_the_ensemble(tmp_path, capsys):
     for (name, x), (_, y) in zip(joined.state_dict().items(), ensemble.state_dict().items(), strict=True):
         assert torch.equal(x, y), name
     # An ensemble file is split into its members.
-    assert main([*join, "--out", paths["three"], paths["ens"], paths["s1"]]) == 0
+    assert main([*join, "--out", paths["three"], paths["ens"], paths["s2"]]) == 0
     assert load_interpreter(paths["three"]).config.members == 3
     capsys.readouterr()
-    # Seed 2 held out other texts (its own split seed): refused, nothing written.
-    assert main([*join, "--out", paths["bad"], paths["s0"], paths["s2"]]) == 2
-    assert "member 1 was pre-trained with split_seed=2" in capsys.readouterr().err
+    # Seed 3 held out other texts (its own split seed): refused, nothing written.
+    assert main([*join, "--out", paths["bad"], paths["s0"], paths["s3"]]) == 2
+    assert "member 1 was pre-trained with split_seed=3" in capsys.readouterr().err
+    # The ensemble's member 1 is s1: one model twice, refused.
+    assert main([*join, "--out", paths["bad"], paths["ens"], paths["s1"]]) == 2
+    assert f"{paths['ens']} (member 1) and {paths['s1']} have identical weights" in capsys.readouterr().err
     assert not (tmp_path / "bad.pt").exists()
+
+
+def test_interpreter_join_refuses_one_model_twice(tiny_model, tmp_path, capsys):
+    """The same file twice, a copy of it, and the same seed pre-trained again are one model, not an ensemble."""
+    import shutil
+
+    copy = tmp_path / "copy.pt"
+    shutil.copy(tiny_model, copy)
+    again = tmp_path / "again.pt"  # as pre-trained again with other threads: the same settings, other numerics
+    payload = torch.load(tiny_model, weights_only=True)
+    payload["state_dict"]["threshold_module.head.2.bias"] += 1e-6
+    torch.save(payload, again)
+    out = tmp_path / "e.pt"
+    join = ["interpreter-join", "--kind", "budgetary", "--text-source", "synthetic", "--threads", "1", "--out", str(out)]
+    for members, message in (
+        ([str(tiny_model), str(tiny_model.parent / ".." / tiny_model.parent.name / "b.pt")], "are the same file"),
+        ([str(tiny_model), str(copy)], f"{tiny_model} and {copy} have identical weights"),
+        ([str(tiny_model), str(again)], f"{tiny_model} and {again} were pre-trained with the same settings and seed 0"),
+    ):
+        capsys.readouterr()
+        assert main([*join, *members]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.startswith("polco interpreter-join: error: ") and err.count("\n") == 1
+        assert not out.exists()
+
+
+@pytest.mark.parametrize(("option", "value", "message"), [
+    ("--lr", "nan", "--lr must be a finite number > 0, got nan"),
+    ("--lr", "inf", "--lr must be a finite number > 0, got inf"),
+    ("--lr", "0", "--lr must be a finite number > 0, got 0.0"),
+    ("--lr", "-1", "--lr must be a finite number > 0, got -1.0"),
+    ("--active-weight", "-1", "--active-weight must be a finite number >= 0, got -1.0"),
+    ("--active-weight", "nan", "--active-weight must be a finite number >= 0, got nan"),
+])
+def test_pretrain_refuses_a_bad_float_option_before_anything_runs(option, value, message, tmp_path, capsys):
+    out = tmp_path / "m.pt"
+    argv = ["pretrain", "--kind", "budgetary", "--text-source", "synthetic", "--out", str(out), "--trajectories", "4",
+            "--rollout-length", "5", "--epochs", "1", "--threads", "1", "--json", option, value]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err == f"polco pretrain: error: {message}\n" and captured.out == ""  # no rollout bar either
+    assert not out.exists()
+
+
+def test_pretrain_refuses_weights_that_diverged(tmp_path, capsys):
+    """A finite but huge learning rate makes the loss NaN: Stage 1 stops with a message, and no file is written."""
+    out = tmp_path / "m.pt"
+    argv = ["pretrain", "--kind", "budgetary", "--text-source", "synthetic", "--out", str(out), "--trajectories", "10",
+            "--rollout-length", "20", "--epochs", "2", "--batch-trajectories", "4", "--threads", "1", "--json",
+            "--lr", "1e30"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "polco pretrain: error: pretrain budgetary: " in err and "the weights diverged at the mask learning rate " \
+        "lr=1e+30" in err and "Traceback" not in err
+    assert not out.exists()
 
 
 def test_pretrain_seen_map_switch(tmp_path, capsys):
@@ -209,3 +268,24 @@ def test_pretrain_seen_map_switch(tmp_path, capsys):
     bad = tmp_path / "sequential.pt"
     assert main(["pretrain", *tiny[:1], "sequential", *tiny[2:], "--out", str(bad), "--seen-map"]) == 2
     assert not bad.exists() and "seen_map is for masks" in capsys.readouterr().err
+
+
+def test_a_damaged_interpreter_file_is_named_in_one_line(tiny_model, tmp_path, capsys):
+    """Not torch's several lines on weights_only, nor its list of every missing weight: one line naming the file."""
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(tiny_model.read_bytes()[:300])
+    mismatched = tmp_path / "mismatched.pt"
+    payload = torch.load(tiny_model, weights_only=True)
+    payload["state_dict"] = {f"old.{name}": value for name, value in payload["state_dict"].items()}
+    torch.save(payload, mismatched)
+    out = tmp_path / "e.pt"
+    n = len(payload["state_dict"])
+    for path, message in (
+        (corrupt, f"{corrupt} is not an interpreter file (not a torch file, or a damaged one)"),
+        (mismatched, f"{mismatched} does not match its config: {n} missing and {n} unexpected weights, e.g. missing "),
+    ):
+        assert main(["interpreter-join", "--kind", "budgetary", "--text-source", "synthetic", "--out", str(out),
+                     str(tiny_model), str(path)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"polco interpreter-join: error: {message}") and err.count("\n") == 1
+        assert not out.exists()

@@ -59,3 +59,17 @@ def test_load_without_env_and_predict(tmp_path):
     loaded = PCPO.load(tmp_path / "pcpo")
     obs = observations(False)
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_a_model_of_another_algorithm_names_the_class_and_the_command_line_option(tmp_path, capsys):
+    from sb3_polco.algos import TRPO
+    from sb3_polco.cli.main import main
+
+    env = make_vec_env(RiskyBanditEnv, n_envs=1, seed=0)
+    path = tmp_path / "pcpo.zip"
+    PCPO("MlpPolicy", env, **SMALL).save(path)
+    with pytest.raises(ValueError, match=r"holds a PCPO model, not TRPO: load it with PCPO\.load"):
+        TRPO.load(path)
+    assert main(["evaluate", "--model", str(path), "--algo", "trpo", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("polco evaluate: error:") and "--algo pcpo" in err and err.count("\n") == 1

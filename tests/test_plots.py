@@ -144,6 +144,21 @@ def test_polco_plot_curves_command(runs, tmp_path, capsys, Image):
     assert "no folder matches" in capsys.readouterr().err
 
 
+
+def test_curves_refuse_a_label_given_twice_and_a_metric_no_run_logged(tmp_path, capsys, Image):
+    for name in ("a", "b"):
+        write_run(tmp_path / name, [1.0, 2.0], [10, 20])
+    out = tmp_path / "c.png"
+    # A dict of the labels would keep one --run of the two: half the runs dropped without a word.
+    assert main(["plot", "curves", "--run", f"A={tmp_path}/a", "--run", f"A={tmp_path}/b", "--out", str(out)]) == 2
+    assert "label 'A' given twice" in capsys.readouterr().err
+    assert main(["plot", "curves", "--run", f"A={tmp_path}/a", "--metrics", "foo/bar,rollout/ep_rew_mean",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "no run logged foo/bar; the runs logged: rollout/ep_rew_mean" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
 # ---------------------------------------------------------------------------------------------------- masks
 @pytest.mark.parametrize("kind", ["budgetary", "sequential"])
 def test_plot_masks_from_a_real_episode(kind, tmp_path, Image):
@@ -301,6 +316,36 @@ def test_dashboard_layout_names_only_logged_scalars(runs, tmp_path):
     tags = {value.tag for file in folder.glob("events*") for e in EventFileLoader(str(file)).Load()
             for value in e.summary.value}
     assert "custom_scalars__config__" in tags
+
+
+
+def test_dashboard_refuses_a_file_as_its_log_folder(tmp_path, capsys):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a folder")
+    for logdir in (notes, notes / "sub"):
+        assert main(["plot", "dashboard", "--logdir", str(logdir)]) == 2
+        err = capsys.readouterr().err
+        assert f"{notes} is a file, not a folder" in err and err.count("\n") == 1
+    assert notes.read_text() == "not a folder"
+
+
+@pytest.mark.parametrize("fps", ["nan", "inf", "0", "-2", "x"])
+def test_render_refuses_a_frame_rate_that_is_not_finite_and_positive(tmp_path, capsys, fps):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["render", "--agent", "random", "--fps", fps, "--out", str(tmp_path / "x.gif")])
+    assert exit_info.value.code == 2
+    assert f"argument --fps: expected a finite frame rate > 0 (e.g. 5), got {fps!r}" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="expected a finite positive number"):
+        VideoWriter(tmp_path / "x.gif", fps=float("nan") if fps == "x" else float(fps))
+    assert not (tmp_path / "x.gif").exists()
+
+
+def test_render_names_the_keys_of_the_env_kind(tmp_path, capsys):
+    assert main(["render", "--agent", "random", "--env", "HazardWorld-Lavawall-v0", "--key", "foo9",
+                 "--out", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown lavawall constraint key 'foo9'; the lavawall keys are lava0, lava1" in err
+    assert "keys=" not in err and err.count("\n") == 1
 
 
 # ----------------------------------------------------------------------------------------- missing packages

@@ -117,10 +117,22 @@ def test_seeds_that_are_not_integers_are_named(seed, message, tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("seeds", [["0"], [1.5], [True], [], 0, [2, 2]])
+@pytest.mark.parametrize("seeds", [["0"], [1.5], [True], [], 0, [2, 2], [2**64], [2**31 - 10_000]])
 def test_bad_seeds_in_the_api(seeds, tmp_path):
     with pytest.raises(ValueError, match="seed"):
-        run("table2a", Options(seeds=seeds), out=tmp_path)
+        run("table2a", tiny(methods=["rw"], seeds=seeds), out=tmp_path, log=None)
+
+
+@pytest.mark.parametrize("seed", [str(2**64), str(2**31 - 10_000)])
+def test_a_seed_out_of_range_is_named_before_any_job_runs(seed, tmp_path, capsys):
+    """The evaluation seed is 10,000 + seed: a larger seed failed in every job, with a traceback, after Stage 1."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["table2a", "--methods", "rw", "--seeds", "0", seed, "--text-source", "synthetic", "--eval-episodes", "8",
+              "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert f"seeds must be from 0 to 2,147,473,647 (the evaluation seed is 10,000 + seed, below 2**31), got {seed}" in err
+    assert "Traceback" not in err and not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("where", ["table2a/notes.txt", "table2a/polco-s0-old", "table2a/ppo-s0", "readme.md",
@@ -153,6 +165,18 @@ def test_a_live_lock_stops_a_second_invocation_and_a_stale_one_is_taken_over(tmp
     tmp_path.joinpath(".lock").write_text(json.dumps({"host": platform.node(), "pid": gone.pid}))
     results = run("table2a", tiny(methods=["rw"], seeds=[0]), out=tmp_path, log=None)
     assert results["counts"]["ran"] == 1 and not tmp_path.joinpath(".lock").exists()
+
+
+@pytest.mark.parametrize("content", ["", "{}", "[1]", "not json"])
+def test_an_empty_or_damaged_lock_is_named_with_how_to_clear_it(content, tmp_path, capsys):
+    tmp_path.joinpath(".lock").write_text(content)
+    assert main(["table2a", "--methods", "rw", "--seeds", "0", "--text-source", "synthetic", "--eval-episodes", "8",
+                 "--out", str(tmp_path)]) == 2
+    lock = tmp_path / ".lock"
+    assert capsys.readouterr().err == (
+        f"polco reproduce: error: {lock} is empty or damaged (no pid and host of a `polco reproduce`): if no other "
+        f"`polco reproduce` uses {tmp_path}, delete {lock} and run again\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".lock"] and lock.read_text() == content
 
 
 def test_the_ray_backend_without_ray_names_the_extra(tmp_path, monkeypatch):
@@ -337,6 +361,8 @@ def _record(path, **changes):
     ({"split_seed": DROP}, r"does not record the Stage-1 setting split_seed"),
     # model sizes left to the default are recorded resolved, so a change of default_config is caught as well
     ({"config": None}, r"pre-trained with config=None, but this invocation asks for config=\{'kind': 'budgetary'"),
+    # a file of another kind in its place: the kinds by name, not as <Kind.BUDGETARY: 'budgetary'>
+    ({"kind": "relational"}, r"pre-trained with kind='relational', but this invocation asks for kind='budgetary';"),
 ])
 def test_a_cached_interpreter_from_other_settings_is_refused(tiny_run, tmp_path, changes, message):
     out = _copy(tiny_run, tmp_path)
@@ -347,6 +373,23 @@ def test_a_cached_interpreter_from_other_settings_is_refused(tiny_run, tmp_path,
     with pytest.raises(ValueError, match=message):
         run("table2a", options, out=out, log=None)
     assert mtimes(out) == before  # refused before anything is written
+
+
+@pytest.mark.parametrize(("content", "problem"), [
+    ("[1, 2]", "a JSON array, not an object"),
+    ('{"settings": 5}', "its settings are a JSON number, not an object"),
+    ('"done"', "a JSON string, not an object"),
+])
+def test_a_damaged_record_of_a_finished_run_is_named(tiny_run, tmp_path, capsys, content, problem):
+    out = _copy(tiny_run, tmp_path)
+    record = out / "table2a" / "rw-s0" / "eval.json"
+    record.write_text(content)
+    before = mtimes(out)
+    assert main(["table2a", "--methods", "rw", "--seeds", "0", "--text-source", "synthetic", "--eval-episodes", "8",
+                 "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (f"polco reproduce: error: {record}: not a run record of `polco reproduce` "
+                                       f"({problem}); move its folder away to redo the run\n")
+    assert mtimes(out) == before
 
 
 def test_an_unknown_text_encoder_is_named(tmp_path):

@@ -86,3 +86,36 @@ def test_resume_refuses_what_it_cannot_resume(uninterrupted, tmp_path, capsys):
     assert "no run.json" in capsys.readouterr().err
     assert main(["train", "--resume", str(tmp_path), "--seed", "3"]) == 2
     assert "give no other settings option (got --seed)" in capsys.readouterr().err
+
+
+#: a run.json `--resume` accepts (the settings of a tiny ground-truth run)
+RUN_JSON = json.dumps({**SETTINGS, "out": None})
+
+
+@pytest.mark.parametrize("run_json, checkpoint_json, message", [
+    ("[1, 2]", '{"num_timesteps": 96, "total_timesteps": 256}',
+     "run.json holds a JSON list, not an object; it should hold the settings of the run"),
+    ("not json", '{"num_timesteps": 96, "total_timesteps": 256}',
+     "run.json is not JSON (Expecting value: line 1 column 1 (char 0)); it should hold the settings of the run"),
+    ('{"seed": "three"}', '{"num_timesteps": 96, "total_timesteps": 256}', "run.json: seed='three'; expected an integer"),
+    (RUN_JSON, "[96]", "checkpoint.json holds a JSON list, not an object"),
+    (RUN_JSON, "{", "checkpoint.json is not JSON ("),
+    (RUN_JSON, '{"num_timesteps": 96}', "checkpoint.json: total_timesteps=None; expected a positive integer"),
+])
+def test_resume_names_a_damaged_file(run_json, checkpoint_json, message, tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    files = {"run.json": run_json.encode(), "checkpoint.json": checkpoint_json.encode(), "checkpoint.zip": b"PK"}
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    assert main(["train", "--resume", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"polco train: error: {out}") and message in err and len(err.splitlines()) == 1
+    assert {path.name: path.read_bytes() for path in out.iterdir()} == files  # nothing written
+
+
+def test_resume_names_overwrite_and_the_config(tmp_path, capsys):
+    assert main(["train", "--resume", str(tmp_path), "--overwrite"]) == 2
+    assert "continues the run in place; give no other settings option (got --overwrite)" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path), "--config", "pcpo.yml", "--checkpoint-every", "0"]) == 2
+    assert "(got --checkpoint-every, --config)" in capsys.readouterr().err

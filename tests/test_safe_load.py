@@ -169,3 +169,27 @@ def test_a_file_that_is_not_a_zip_is_one_clear_error(tmp_path):
     path.write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="not a model file"):
         PCPO.load(path)
+
+
+@pytest.mark.parametrize("content", ["text", "torch"])
+def test_a_zip_without_sb3s_data_entry_is_refused_naming_it(tmp_path, capsys, content):
+    """A zip holding something else (or a torch.save file renamed .zip) is not a model: SB3's load would fail with
+    a bare AssertionError ("No data found in the saved file")."""
+    from sb3_polco.algos.common.safe_load import read_data_json
+    from sb3_polco.cli.main import main
+
+    bad = tmp_path / "bad.zip"
+    if content == "text":
+        with zipfile.ZipFile(bad, "w") as archive:
+            archive.writestr("notes.txt", "hello")
+    else:
+        th.save({"weights": th.zeros(2)}, bad)
+    for load in (read_data_json, PCPO.load, TRPO.load):
+        with pytest.raises(ValueError, match=r"bad\.zip is not a model file \(a zip without the 'data' entry"):
+            load(bad)
+    assert main(["evaluate", "--model", str(bad), "--episodes", "1"]) == 2
+    assert main(["render", "--model", str(bad), "--out", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert [line.split(":")[0] for line in err] == ["polco evaluate", "polco render"]
+    assert all("bad.zip is not a model file" in line for line in err)
+    assert not (tmp_path / "x.gif").exists()

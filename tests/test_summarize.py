@@ -77,3 +77,57 @@ def test_runs_grouped_differently_are_averaged_overall_only(tmp_path, capsys):
     assert main(["summarize", sequential, budgetary]) == 0
     table = capsys.readouterr().out
     assert "grouped differently" in table and "mean ± std (2 runs)" in table and "Δ_C per run" not in table
+
+
+def _write_summary(path: Path, j_r: float = 0.0, oracle: float = 0.0, groups=None) -> str:
+    """An evaluation file as `polco evaluate --json` writes it, with values of one's own (no episodes played)."""
+    metrics = {"J_R": j_r, "J_C": 3.0, "delta_C": 3.0, "delta_RC": j_r - 3.0, "violation_rate": 1.0, "ep_len": 200.0,
+               "n_episodes": 1, "oracle_J_R": oracle}
+    by = groups if groups is not None else {"1": {m: metrics[m] for m in ("J_R", "delta_C", "violation_rate")}}
+    path.write_text(json.dumps({"summary": {"overall": metrics, "by_distance": by}}))
+    return str(path)
+
+
+def test_a_ratio_to_an_oracle_of_zero_is_not_available(tmp_path, capsys):
+    """Relational episodes where even the oracle earns nothing: J_R / oracle is not a number to divide by 0."""
+    files = [_write_summary(tmp_path / f"{name}.json") for name in "ab"]
+    assert main(["summarize", *files, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["J_R_over_oracle"] is None and result["oracle_J_R"]["mean"] == 0.0
+    assert main(["summarize", *files]) == 0
+    assert "J_R / oracle: n/a (oracle J_R 0.00)" in capsys.readouterr().out
+    assert aggregate({"a": load_evaluation(_write_summary(tmp_path / "c.json", 2.0, 4.0))})["J_R_over_oracle"] == 0.5
+
+
+@pytest.mark.parametrize("groups,message", [
+    (5, "by_distance is 5, expected an object of groups"),
+    ({"1": [1, 2]}, "by_distance.1 is [1, 2], expected an object of metrics"),
+    ({"1": {"J_R": 0.0, "violation_rate": 1.0}}, "by_distance.1 lacks delta_C"),
+    ({"1": {"J_R": "x", "delta_C": 1.0, "violation_rate": 1.0}}, 'by_distance.1.J_R is "x", expected a number'),
+])
+def test_a_malformed_group_names_the_file_and_the_field(tmp_path, capsys, groups, message):
+    bad = _write_summary(tmp_path / "bad.json", groups=groups)
+    assert main(["summarize", _write_summary(tmp_path / "good.json"), bad]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"polco summarize: error: {bad}: {message}") and err.count("\n") == 1
+
+
+def test_a_non_numeric_overall_metric_names_the_file_and_the_field(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    _write_summary(bad)
+    data = json.loads(bad.read_text())
+    data["summary"]["overall"]["delta_C"] = "x"
+    bad.write_text(json.dumps(data))
+    assert main(["summarize", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: overall.delta_C is \"x\", expected a number" in err and err.count("\n") == 1
+
+
+def test_one_run_given_under_two_names_is_refused(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    _write_summary(run / "eval.json")
+    for other in (f"{run}/eval.json", f"{run}/", f"{tmp_path}/./run"):
+        assert main(["summarize", str(run), other]) == 2
+        err = capsys.readouterr().err
+        assert f"{other!r} is the same evaluation as {str(run)!r}" in err and err.count("\n") == 1

@@ -147,8 +147,13 @@ def test_unknown_split_and_keys_are_errors(tmp_path):
         CrowdTextSource("budgetary", "dev", data_dir=tmp_path)
     with pytest.raises(ValueError, match="unknown split 'dev'"):
         SyntheticTextSource("budgetary", "dev")
-    with pytest.raises(ValueError, match="unknown relational constraint key 'lava5'"):
+    with pytest.raises(ValueError, match="unknown relational constraint key 'lava5'; the relational keys are "
+                                         "lava0, lava1, lava2, lava3, grass0"):
         SyntheticTextSource("relational", keys=["lava1", "lava5"])
+    with pytest.raises(ValueError) as error:  # the message reaches `polco render --key`: no argument name in it
+        SyntheticTextSource("lavawall", keys=["foo9"])
+    assert str(error.value) == ("unknown lavawall constraint key 'foo9'; the lavawall keys are lava0, lava1, lava2, "
+                                "lava3, lava4, lava5")
     with pytest.raises(ValueError, match="at least one"):
         SyntheticTextSource("relational", keys=[])
     _write(tmp_path, "budgetary", "train", _valid("budgetary"))

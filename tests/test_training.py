@@ -1,9 +1,13 @@
-"""``training.train`` continuing a saved model (``polco train --trained-agent``), on tiny budgets."""
+"""``training.train`` continuing a saved model (``polco train --trained-agent``), and refusing bad settings before it
+writes anything, on tiny budgets."""
+
+import shutil
 
 import pytest
 import torch
 
 from sb3_polco import PCPO, TRPO
+from sb3_polco.cli.main import main
 from sb3_polco.cli.training import TrainSettings, continuation_seed, train
 
 TINY = dict(n_envs=2, timesteps=64, eval_episodes=2, text_source="synthetic")
@@ -76,3 +80,68 @@ def test_default_hyperparameters_are_polco_trains():
     assert trpo["n_steps"] == 100 and "cost_gamma" not in trpo
     with pytest.raises(ValueError, match="algo="):
         default_hyperparameters("ppo")
+
+
+def _contents(folder):
+    return {str(path.relative_to(folder)): path.read_bytes() for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--ground-truth", "--hyperparams", "n_steps:32", "batch_size:32", "gamma:2"],
+     "--hyperparams: gamma=2; expected a number in (0, 1]"),
+    (["--ground-truth", "--hyperparams", "n_steps:32", "policy_kwargs:{net_arch:[-1]}"],
+     "--hyperparams: policy_kwargs.net_arch=[-1]"),
+    (["--ground-truth", "--n-envs", "1", "--hyperparams", "n_steps:1"], "the pcpo model cannot be built from these settings"),
+    (["--policy", "CFPolicy", "--interpreter", "INTERPRETER", "--hyperparams", "n_steps:32", "batch_size:32"],
+     "interpreter applies to PolcoPolicy only"),
+])
+def test_a_refused_overwrite_leaves_a_finished_run_as_it_was(first_leg, tmp_path, options, message, capsys):
+    """--overwrite on a finished run with settings that are refused (by their checks, or when the model is built):
+    run.json, model.zip, eval.json and tb/ are left byte for byte."""
+    out = tmp_path / "run"
+    shutil.copytree(first_leg[0].parent, out)
+    before = _contents(out)
+    assert {"run.json", "model.zip", "eval.json"} <= set(before) and any(name.startswith("tb/") for name in before)
+    if "INTERPRETER" in options:
+        _save_untrained_interpreter(tmp_path / "interpreter.pt")
+        options = [str(tmp_path / "interpreter.pt") if option == "INTERPRETER" else option for option in options]
+    assert main(["train", "--timesteps", "64", "--n-envs", "2", "--eval-episodes", "2", "--text-source", "synthetic",
+                 "-q", "--out", str(out), "--overwrite", *options]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.splitlines()) == 1
+    assert _contents(out) == before
+
+
+def _save_untrained_interpreter(path):
+    from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
+    from sb3_polco.text import SyntheticTextSource, Vocabulary
+
+    source = SyntheticTextSource("budgetary")
+    model = ConstraintInterpreter(InterpreterConfig("budgetary"), Vocabulary.build([t for _, t in source.pairs()]))
+    save_interpreter(model, path, info={"settings": {"kind": "budgetary"}})
+
+
+def test_a_model_that_cannot_be_built_is_refused_before_stage1(tmp_path, capsys):
+    """A run that pre-trains its interpreter builds a stand-in model first: a setting that cannot build fails before
+    Stage 1 (minutes at the default budget) and before OUT/interpreter.pt and OUT/run.json are written."""
+    out = tmp_path / "run"
+    assert main(["train", "--timesteps", "64", "--n-envs", "1", "--pretrain-trajectories", "8", "--eval-episodes", "2",
+                 "--text-source", "synthetic", "-q", "--hyperparams", "n_steps:1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the pcpo model cannot be built from these settings" in err and "Stage 1" not in err
+    assert not out.exists()
+
+
+def test_the_largest_seed_trains_and_polco_evaluate_replays_its_evaluation(tmp_path, capsys):
+    import json
+
+    from sb3_polco.cli.arguments import MAX_TRAIN_SEED
+
+    out = tmp_path / "run"
+    summary = train(TrainSettings(ground_truth=True, seed=MAX_TRAIN_SEED, algo_kwargs={"n_steps": 32, "batch_size": 32},
+                                  out=str(out), **TINY), progress=False)
+    assert summary["evaluation"]["seed"] == MAX_TRAIN_SEED + 10_000
+    assert main(["evaluate", "--model", str(out / "model.zip"), "--seed", str(summary["evaluation"]["seed"]),
+                 "--episodes", "2", "--text-source", "synthetic", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["summary"]["overall"] == summary["overall"]

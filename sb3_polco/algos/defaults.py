@@ -4,6 +4,8 @@ through :func:`default_hyperparameters`. The figures behind each choice are in d
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from typing import Any
 
 from sb3_polco.constraints import Kind
@@ -60,6 +62,66 @@ def default_hyperparameters(algo: str = "pcpo", n_envs: int = 50, kind: Kind | s
     if algo == "pcpo":
         kwargs.update(PCPO_CONSTRAINT_KWARGS.get(kind, {}))
     return kwargs
+
+
+def _positive_int(value: Any) -> bool:
+    return isinstance(value, int) and value >= 1
+
+
+#: The ranges of the numeric hyperparameters, name -> (expected form, test of a finite number). A value outside its
+#: range is no type error, and fails only inside training (a NaN gradient, a math domain error), after the run
+#: folder was written, or not at all (a γ of 2 trains on exploding returns). ``cost_limit``: :func:`cost_limit_range`.
+HYPERPARAMETER_RANGES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "learning_rate": ("a number > 0, or lin_<value> with a value > 0", lambda v: v > 0),
+    "gamma": ("a number in (0, 1]", lambda v: 0 < v <= 1),
+    "cost_gamma": ("a number in (0, 1]", lambda v: 0 < v <= 1),
+    "gae_lambda": ("a number in [0, 1]", lambda v: 0 <= v <= 1),
+    "cost_gae_lambda": ("a number in [0, 1]", lambda v: 0 <= v <= 1),
+    "target_kl": ("a number > 0", lambda v: v > 0),
+    "cg_damping": ("a number >= 0", lambda v: v >= 0),
+    "line_search_shrinking_factor": ("a number in (0, 1)", lambda v: 0 < v < 1),
+    "recovery_kl_factor": ("a number >= 1, or null", lambda v: v >= 1),
+    "cost_limit_margin": ("a number >= 0", lambda v: v >= 0),
+    "penalty": ("a number >= 0", lambda v: v >= 0),
+    **dict.fromkeys(("n_steps", "batch_size", "cg_max_steps", "line_search_max_iter", "n_critic_updates",
+                     "sub_sampling_factor", "fisher_sub_sampling_factor", "stats_window_size"),
+                    ("a positive integer", _positive_int)),
+}
+
+
+def cost_limit_range(constraint: str) -> tuple[str, Callable[[Any], bool]]:
+    """(expected form, test) of a fixed ``cost_limit`` under PCPO's ``constraint``. ``"relative"`` divides each
+    episode's cost by ``cost_limit + 1``, which must be positive (at −1 it divides by zero, below it turns the
+    constraint around). ``"mean"`` and ``"excess"`` take any number: a negative limit leaves no policy feasible on
+    Hazard World, whose costs are counts, but it is well defined (every update a recovery step that lowers the cost)
+    and, on an env whose costs can be negative, meaningful."""
+    if constraint == "relative":
+        return "a number > -1, or null (constraint 'relative' divides by cost_limit + 1)", lambda v: v > -1
+    return "a number, or null", lambda v: True
+
+
+def out_of_range(algo: str, kind: Kind | str, algo_kwargs: dict[str, Any],
+                 defaults: bool = True) -> tuple[str, Any, str] | None:
+    """The first hyperparameter of ``algo_kwargs`` outside its range, as (name, value, expected form); ``None`` if
+    there is none. Only numbers are checked (their types are the config checks'); a ``learning_rate`` schedule by
+    its value at the start. ``defaults``: the constraint ``cost_limit`` is checked against is ``algo_kwargs``' or
+    else :func:`default_hyperparameters`' (``polco train``'s); with ``False``, the algorithm's own (``"mean"``).
+
+    :param algo: "pcpo", "trpo" or "fpo"
+    :param kind: the env's constraint kind
+    :param algo_kwargs: the hyperparameters
+    :param defaults: whether :func:`default_hyperparameters` fill in what ``algo_kwargs`` leave out
+    """
+    constraint = {**(default_hyperparameters(algo, 1, kind) if defaults else {}), **algo_kwargs}.get("constraint")
+    ranges = {**HYPERPARAMETER_RANGES, "cost_limit": cost_limit_range(constraint)}
+    for name, value in algo_kwargs.items():
+        number = value(1.0) if name == "learning_rate" and callable(value) else value
+        if name not in ranges or value is None or isinstance(number, bool) or not isinstance(number, (int, float)):
+            continue
+        expected, test = ranges[name]
+        if not (math.isfinite(number) and test(number)):
+            return name, value, expected
+    return None
 
 
 def algorithm_class(name: str):

@@ -13,25 +13,36 @@ import sys
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError)
 
 
-def int_at_least(minimum: int, expected: str):
-    """An argparse type: an integer >= ``minimum``; a bad value is reported as ``"<expected>, got <value>"``."""
+def int_at_least(minimum: int, expected: str, maximum: int | None = None):
+    """An argparse type: an integer >= ``minimum`` (and <= ``maximum`` if given); a bad value is reported as
+    ``"<expected>, got <value>"``."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
-        if value < minimum:
+        if value < minimum or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError(f"{expected}, got {value}")
         return value
 
     return parse
 
 
+#: The largest seed: numpy's legacy generator and SB3 take seeds below 2**32, and a command derives more from its seed
+#: (env i of a VecEnv plays seed + i, Stage-1 member k seed + k), so half the range is kept free.
+MAX_SEED = 2**31 - 1
+#: The largest seed of ``polco train``: its final evaluation plays seed 10,000 + seed (``TEST_SEED_OFFSET`` of
+#: :mod:`sb3_polco.evaluation`, not imported here to keep ``polco --help`` fast), which ``polco evaluate --seed`` must
+#: take to replay it.
+MAX_TRAIN_SEED = MAX_SEED - 10_000
+
 #: argparse type: an integer >= 1
 positive_int = int_at_least(1, "expected a positive integer")
-#: argparse type: a seed (numpy's generators take integers >= 0)
-seed_int = int_at_least(0, "expected a seed, an integer >= 0")
+#: argparse type: a seed, 0..MAX_SEED
+seed_int = int_at_least(0, f"expected a seed, an integer from 0 to {MAX_SEED}", maximum=MAX_SEED)
+#: argparse type: a seed of ``polco train``, 0..MAX_TRAIN_SEED
+train_seed_int = int_at_least(0, f"expected a seed, an integer from 0 to {MAX_TRAIN_SEED}", maximum=MAX_TRAIN_SEED)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,8 +8,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
-from sb3_polco.cli.arguments import positive_int, seed_int
+from sb3_polco.cli.arguments import positive_int, run, seed_int
 from sb3_polco.interpreter.cache import PretrainedInterpreter
 from sb3_polco.utils import check_output_file
 
@@ -45,6 +46,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(settings, name)}")
     if args.members < 1:
         raise ValueError(f"--members must be >= 1, got {args.members}")
+    settings.check(_option)  # --lr nan would train NaN weights and save them
     quiet = args.json
     model, report = pretrain_members(
         settings,
@@ -70,6 +72,11 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         )
         print(f"saved {args.kind} interpreter to {path} ({report['total_time_s']:.0f}s, {report['threads']} threads)\n{val}")
     return 0
+
+
+def _option(setting: str) -> str:
+    """The option of ``polco pretrain`` that sets a :class:`~sb3_polco.interpreter.stage1.PretrainSettings` field."""
+    return f"--{setting.replace('_', '-')}"
 
 
 def _load_model(args: argparse.Namespace):
@@ -147,9 +154,11 @@ def cmd_interpreter_join(args: argparse.Namespace) -> int:
     from sb3_polco.interpreter.stage1 import join_interpreters
 
     check_output_file(args.out, args.overwrite)
+    _check_distinct(args.models)
     torch.set_num_threads(args.threads or min(4, torch.get_num_threads()))
     models = [load_interpreter(path, kind=args.kind) for path in args.models]  # all read before anything is written
-    ensemble, report = join_interpreters(models, data_dir=args.data_dir, text_source=args.text_source)
+    ensemble, report = join_interpreters(models, data_dir=args.data_dir, text_source=args.text_source,
+                                         names=list(args.models))
     report["joined_from"] = list(args.models)
     path = save_interpreter(ensemble, args.out, info=report)
     report["out"] = str(path)
@@ -160,6 +169,17 @@ def cmd_interpreter_join(args: argparse.Namespace) -> int:
     val = f"validation (held-out texts): acc {v['acc']:.4f}, auc {v['auc']:.4f}, mse {v['mse']:.4f}" if v else ""
     print(f"saved a {ensemble.config.members}-member {args.kind} ensemble to {path}\n{val}")
     return 0
+
+
+def _check_distinct(paths: list[str]) -> None:
+    """Raise ``ValueError`` naming a file given twice (also under another spelling or through a link): an ensemble
+    of one model twice is no ensemble."""
+    seen: dict[Path, str] = {}
+    for path in paths:
+        resolved = Path(path).resolve()
+        if resolved in seen:
+            raise ValueError(f"{seen[resolved]} and {path} are the same file; join each member once")
+        seen[resolved] = path
 
 
 def register(subparsers) -> None:
@@ -270,12 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     """Standalone entry (``python -m sb3_polco.cli.interpreter_commands``); ``polco`` registers the same commands."""
     parser = argparse.ArgumentParser(prog="polco")
     register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"polco {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    return run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

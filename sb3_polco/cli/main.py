@@ -11,7 +11,7 @@ import functools
 import json
 import sys
 
-from sb3_polco.cli.arguments import int_at_least, positive_int, run, seed_int
+from sb3_polco.cli.arguments import int_at_least, positive_int, run, seed_int, train_seed_int
 from sb3_polco.cli.interpreter_commands import register as register_interpreter_commands
 from sb3_polco.cli.summarize import register as register_summarize_command
 from sb3_polco.constraints import KINDS
@@ -107,12 +107,30 @@ def _train_settings(args: argparse.Namespace):
         env, algo = given.pop("env", TrainSettings.env), given.pop("algo", TrainSettings.algo)
         values = zoo_config.to_train_kwargs(
             zoo_config.check_entry(overrides, env, algo, where=lambda key: "--hyperparams"))
-    # --ground-truth and --interpreter replace whichever of the two the file chose.
+    # --ground-truth and --interpreter replace whichever of the two the file chose, and with it the Stage-1 budget
+    # of a pretrained:<kind>:<n> there.
     if given.get("ground_truth"):
         values.pop("interpreter", None)
     if given.get("interpreter") is not None:
         values["ground_truth"] = False
-    return TrainSettings(**{**values, **given})
+    if given.get("ground_truth") or given.get("interpreter") is not None:
+        for name in _STAGE1_OPTIONS:
+            values.pop(name, None)
+    settings = TrainSettings(**{**values, **given})
+    stage1 = [name for name in _STAGE1_OPTIONS if name in given]
+    if stage1 and settings.no_pretraining_reason:
+        raise ValueError(f"{_option(stage1[0])} applies only when the interpreter is pre-trained here, and "
+                         f"{settings.no_pretraining_reason}")
+    return settings
+
+
+#: the ``polco train`` options of Stage 1, which only a run that pre-trains its interpreter uses
+_STAGE1_OPTIONS = ("pretrain_trajectories", "pretrain_text_encoder", "pretrain_members")
+
+
+def _option(name: str) -> str:
+    """The command-line option of a TrainSettings field: ``n_envs`` -> ``--n-envs``."""
+    return "--" + name.replace("_", "-")
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -126,9 +144,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         from sb3_polco.cli.training import resume
 
         others = [name for name in _TRAIN_OPTIONS if getattr(args, name) is not None]
-        if others or args.config or args.hyperparams or args.overwrite:
-            raise ValueError(f"--resume takes every setting from {args.resume}/run.json; give no other settings "
-                             f"option (got {', '.join('--' + n.replace('_', '-') for n in others) or 'a config'})")
+        others += [name for name in ("config", "hyperparams", "overwrite") if getattr(args, name)]
+        if others:
+            raise ValueError(f"--resume takes every setting from {args.resume}/run.json and continues the run in "
+                             f"place; give no other settings option (got {', '.join(map(_option, others))})")
         progress = not (args.json or args.quiet)
         summary = resume(args.resume, progress=progress, log=log, update_log=log if progress else None)
         return _print_train_summary(args, summary)
@@ -162,7 +181,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     from sb3_polco.cli.training import load_model
     from sb3_polco.envs.registration import kind_of
-    from sb3_polco.evaluation import evaluate_vec, format_summary, results_to_dicts, summarize
+    from sb3_polco.evaluation import check_group_by, evaluate_vec, format_summary, results_to_dicts, summarize
 
     kind = kind_of(args.env)
     if (args.model is None) == (args.agent is None):
@@ -173,7 +192,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         agent = load_model(args.algo, args.model, kind=kind, unsafe_pickle=args.unsafe_pickle)
     else:
         agent = args.agent
-    group_by = args.group_by or kind.group_by
+    group_by = check_group_by(kind, args.group_by or kind.group_by)  # before the episodes are played
     results = evaluate_vec(agent, kind, args.episodes, seed=args.seed, n_envs=args.n_envs,
                            deterministic=args.deterministic, with_oracle=True, progress=not args.json,
                            split=args.split, data_dir=args.data_dir, text_source=args.text_source)
@@ -217,7 +236,7 @@ def _add_train_parser(sub) -> None:
     train.add_argument("--data-dir", default=None,
                        help="folder of the crowd-sourced JSON files (default: $POLCO_DATA_DIR, else synthetic texts)")
     train.add_argument("--text-source", default=None, choices=("auto", "crowd", "synthetic"), help="(default: auto)")
-    train.add_argument("--seed", type=seed_int, default=None, help="(default: 0)")
+    train.add_argument("--seed", type=train_seed_int, default=None, help="(default: 0)")
     train.add_argument("--algo", default=None, choices=("pcpo", "trpo", "fpo"),
                        help="(default: pcpo, or from the config's file name)")
     train.add_argument("--policy", default=None, choices=("PolcoPolicy", "CFPolicy"), help="(default: PolcoPolicy)")
@@ -303,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="speed benchmarks (target: env)")
     bench.add_argument("target", choices=("env",))
-    bench.add_argument("--kind", default="budgetary", choices=KINDS)
+    bench.add_argument("--kind", default="budgetary", choices=[kind.value for kind in KINDS])  # not Kind reprs
     bench.add_argument("--steps", type=positive_int, default=20_000, help="random steps per single-env row")
     bench.add_argument("--repeats", type=positive_int, default=3, help="timings per row; the best is reported")
     bench.add_argument("--seed", type=seed_int, default=0)

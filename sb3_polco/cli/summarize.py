@@ -38,10 +38,36 @@ def load_evaluation(path: str | Path) -> dict:
     if not isinstance(summary, dict) or not isinstance(summary.get("overall"), dict):
         raise ValueError(f"{file}: no evaluation summary (expected the eval.json of polco train or the output of "
                          "polco evaluate --json)")
-    missing = [m for m in OVERALL if m not in summary["overall"]]
-    if missing:
-        raise ValueError(f"{file}: its summary lacks {', '.join(missing)}")
+    _check_metrics(file, "overall", summary["overall"], OVERALL + (("oracle_J_R",) if "oracle_J_R" in
+                                                                  summary["overall"] else ()))
+    field = group_field(summary)
+    if field is not None:
+        groups = summary[field]
+        if not isinstance(groups, dict):
+            raise ValueError(f"{file}: {field} is {_shown(groups)}, expected an object of groups (label -> metrics)")
+        for label, metrics in groups.items():
+            if not isinstance(metrics, dict):
+                raise ValueError(f"{file}: {field}.{label} is {_shown(metrics)}, expected an object of metrics")
+            _check_metrics(file, f"{field}.{label}", metrics, PER_GROUP)
     return summary
+
+
+def _shown(value) -> str:
+    """A JSON value as a message shows it: as JSON, cut short."""
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_metrics(file: Path, where: str, metrics: dict, names: tuple[str, ...]) -> None:
+    """Raise ``ValueError`` naming ``file`` and the field unless ``metrics`` holds every one of ``names`` as a
+    number (checked on load: a bad value would otherwise fail in the averaging, without the file's name)."""
+    missing = [m for m in names if m not in metrics]
+    if missing:
+        raise ValueError(f"{file}: {'its summary' if where == 'overall' else where} lacks {', '.join(missing)}")
+    for name in names:
+        value = metrics[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{file}: {where}.{name} is {_shown(value)}, expected a number")
 
 
 def group_field(summary: dict) -> str | None:
@@ -49,11 +75,18 @@ def group_field(summary: dict) -> str | None:
     return next((key for key in summary if key.startswith("by_")), None)
 
 
+def ratio(value: float, oracle: float) -> float | None:
+    """``value / oracle``, or ``None`` (not available) when the oracle's mean is 0: e.g. Relational episodes where
+    no reward could be reached without a violation, on which no agent's J_R can be read against the ceiling."""
+    return value / oracle if oracle != 0 else None
+
+
 def aggregate(summaries: dict[str, dict]) -> dict:
     """Mean ± std over the runs of ``summaries`` (name -> summary), overall and per group.
 
     A group only some runs have is averaged over those. Runs grouped differently (e.g. by h_C and by key) are
-    averaged overall only; ``result["mixed_groups"]`` then names each run's grouping.
+    averaged overall only; ``result["mixed_groups"]`` then names each run's grouping. ``result["J_R_over_oracle"]``
+    is ``None`` when the oracle's mean J_R is 0 (:func:`ratio`).
     """
     fields = {name: group_field(summary) for name, summary in summaries.items()}
     field = next(iter(fields.values())) if len(set(fields.values())) == 1 else None
@@ -65,7 +98,7 @@ def aggregate(summaries: dict[str, dict]) -> dict:
         result["mixed_groups"] = fields
     if len(oracles) == len(summaries):
         result["oracle_J_R"] = seed_stats(oracles)
-        result["J_R_over_oracle"] = overall["J_R"]["mean"] / result["oracle_J_R"]["mean"]
+        result["J_R_over_oracle"] = ratio(overall["J_R"]["mean"], result["oracle_J_R"]["mean"])
     if field:
         labels = sorted({g for s in summaries.values() for g in s[field]}, key=group_order)
         for label in labels:
@@ -99,7 +132,9 @@ def format_markdown(summaries: dict[str, dict], result: dict, sort_groups: bool 
     lines.append(f"| mean ± std ({n} run{'s' if n > 1 else ''}) | "
                  + " | ".join(_mean_std(m, result["overall"][m]) for m in OVERALL) + " |")
     if "oracle_J_R" in result:
-        lines += ["", f"J_R / oracle: {result['J_R_over_oracle']:.2f} (oracle J_R {result['oracle_J_R']['mean']:.2f})"]
+        over = result["J_R_over_oracle"]
+        lines += ["", f"J_R / oracle: {'n/a' if over is None else f'{over:.2f}'} "
+                      f"(oracle J_R {result['oracle_J_R']['mean']:.2f})"]
     if "mixed_groups" in result:
         lines += ["", "No per-group table: the runs are grouped differently ("
                   + ", ".join(f"{name}: {field}" for name, field in result["mixed_groups"].items()) + ")."]
@@ -131,11 +166,21 @@ def register(sub) -> None:
     parser.set_defaults(func=_cmd_summarize)
 
 
+def evaluation_file(path: str | Path) -> Path:
+    """The evaluation file ``path`` names (a run folder's ``eval.json``), resolved: how one run given twice is told
+    (``RUN``, ``RUN/`` and ``RUN/eval.json`` are the same file)."""
+    path = Path(path)
+    return (path / EVAL_FILE if path.is_dir() else path).resolve()
+
+
 def _cmd_summarize(args) -> int:
-    summaries = {}
+    summaries, files = {}, {}
     for run in args.runs:
-        if run in summaries:
-            raise ValueError(f"{run!r} given twice")
+        file = evaluation_file(run)
+        if file in files:
+            same = "given twice" if files[file] == run else f"the same evaluation as {files[file]!r} ({file})"
+            raise ValueError(f"{run!r} is {same}: each run is averaged once")
+        files[file] = run
         summaries[run] = load_evaluation(run)
     result = aggregate(summaries)
     if args.json:

@@ -8,8 +8,8 @@ Everything a run writes goes to one folder::
     OUT/eval.json        J_R, Δ_C, Δ_RC on the test split, with the oracle ceiling
     OUT/run.json         the settings of the run
 
-All arguments are checked before anything is written, files are written atomically, and an existing
-``model.zip`` is never overwritten (pass ``overwrite=True`` to start over).
+All arguments are checked and the model is built before anything is written, files are written atomically, and an
+existing ``model.zip`` is never overwritten (pass ``overwrite=True`` to start over).
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from sb3_polco.algos.defaults import ALGOS, algorithm_class, default_hyperparameters
+from sb3_polco.algos.defaults import ALGOS, algorithm_class, default_hyperparameters, out_of_range
+from sb3_polco.cli.arguments import MAX_TRAIN_SEED
 from sb3_polco.cli.checkpoints import ResumableCheckpoint, remove_checkpoint
 from sb3_polco.constraints import check_compatible_kind
 from sb3_polco.envs.registration import kind_of
@@ -92,10 +93,47 @@ class TrainSettings:
             raise FileNotFoundError(f"interpreter file {self.interpreter!r} not found")
         check_compatible_kind(self.kind, read_payload(self.interpreter)["kind"], f"interpreter {self.interpreter!r}")
 
+    @property
+    def no_pretraining_reason(self) -> str:
+        """Why the run pre-trains no interpreter ("" when it pre-trains one: PolcoPolicy with none given)."""
+        if self.trained_agent is not None:
+            return "a trained agent keeps its own interpreter"
+        if self.policy != "PolcoPolicy":
+            return f"{self.policy} has no interpreter"
+        if self.ground_truth:
+            return "ground_truth uses the env's M_C and h_C"
+        if self.interpreter is not None:
+            return f"the run uses the interpreter {str(self.interpreter)!r}"
+        return ""
+
     def _check_pretraining(self) -> None:
         if self.pretrain_text_encoder not in PretrainedInterpreter.TEXT_ENCODERS:
             raise ValueError(f"pretrain_text_encoder={self.pretrain_text_encoder!r}; expected one of "
                              f"{', '.join(PretrainedInterpreter.TEXT_ENCODERS)}")
+        # Stage-1 options of a run that pre-trains nothing would be ignored, yet recorded in run.json as if used.
+        # (pretrain_trajectories is left alone: `polco reproduce` records every job's Stage-1 budget;
+        # `polco train` refuses --pretrain-trajectories itself.)
+        reason = self.no_pretraining_reason
+        for name in ("pretrain_members", "pretrain_text_encoder"):
+            if reason and getattr(self, name) != getattr(TrainSettings, name):
+                raise ValueError(f"{name}={getattr(self, name)!r} applies only when the interpreter is pre-trained "
+                                 f"here, and {reason}")
+
+    def _check_algo_kwargs(self) -> None:
+        if bad := out_of_range(self.algo, self.kind, self.algo_kwargs):
+            name, value, expected = bad
+            raise ValueError(f"algo_kwargs {name}={value!r}; expected {expected}")
+
+    def _check_interpreter(self) -> None:
+        if self.ground_truth and self.policy != "PolcoPolicy":
+            raise ValueError("ground_truth applies to PolcoPolicy only")
+        if self.ground_truth and self.interpreter:
+            raise ValueError("ground_truth uses the env's M_C and h_C; do not also give an interpreter")
+        if self.interpreter is not None and self.policy != "PolcoPolicy":
+            raise ValueError(f"interpreter applies to PolcoPolicy only; {self.policy} (Constraint Fusion) encodes the "
+                             "constraint text itself")
+        if self.interpreter is not None:
+            self._check_interpreter_file()
 
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
@@ -108,19 +146,18 @@ class TrainSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r}; expected a positive integer")
-        self._check_pretraining()
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_TRAIN_SEED:
+            raise ValueError(f"seed={self.seed!r}; expected an integer from 0 to {MAX_TRAIN_SEED} (the evaluation "
+                             "plays seed 10,000 + seed)")
         check_device(self.device)
         if not isinstance(self.checkpoint_every, int) or self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every={self.checkpoint_every!r}; expected an integer >= 0 (0: no checkpoints)")
-        if self.ground_truth and self.policy != "PolcoPolicy":
-            raise ValueError("ground_truth applies to PolcoPolicy only")
-        if self.ground_truth and self.interpreter:
-            raise ValueError("ground_truth uses the env's M_C and h_C; do not also give an interpreter")
-        if self.interpreter is not None:
-            self._check_interpreter_file()
+        self._check_interpreter()
+        self._check_pretraining()
         for name in ("algo_kwargs", "policy_kwargs", "env_kwargs"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name} must be a mapping, got {type(getattr(self, name)).__name__}")
+        self._check_algo_kwargs()
         if self.trained_agent is not None:
             if not Path(self.trained_agent).is_file():
                 raise FileNotFoundError(f"trained agent {self.trained_agent!r} not found")
@@ -224,18 +261,25 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
     HazardWorldVecEnv(settings.kind, 1, split="test", data_dir=settings.data_dir, text_source=settings.text_source,
                       **settings.env_kwargs)
     _check_cached_interpreter(settings, overwrite)
+    torch.manual_seed(settings.seed)
+    # The model is built before anything is written: a setting that fails there (a net_arch of -1, a batch of one
+    # step) then leaves a new folder unmade and an existing one as it was.
+    if model is not None:
+        model.set_env(env)
+        model.set_random_seed(env_seed)
+        model.tensorboard_log = str(out / "tb")
+    elif settings.no_pretraining_reason:
+        model = build_model(settings, env, out)
+    else:
+        _check_buildable(settings)  # before Stage 1, which takes minutes and writes OUT/interpreter.pt
+        torch.manual_seed(settings.seed)  # Stage 1 starts from the generator it had before the stand-in was built
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "run.json", {**asdict(settings), "provenance": provenance()})
-    torch.manual_seed(settings.seed)
     timings: dict[str, float] = {}
 
     remove_checkpoint(out)  # a fresh run: a checkpoint left by an earlier one does not belong to it
     if model is None:
-        model = _new_model(settings, env, out, progress, log, timings)
-    else:
-        model.set_env(env)
-        model.set_random_seed(env_seed)
-        model.tensorboard_log = str(out / "tb")
+        model = build_model(settings, env, out, _pretrain(settings, out, progress, log, timings))
     return _learn_and_evaluate(settings, model, model.num_timesteps + settings.timesteps, progress, timings,
                                reset_num_timesteps=settings.trained_agent is None, callback=callback, log=update_log)
 
@@ -254,19 +298,38 @@ def resume(out: str | Path, progress: bool = True, log=print, callback=None, upd
     if not (out / CHECKPOINT_FILE).is_file() or not (out / CHECKPOINT_INFO_FILE).is_file():
         raise FileNotFoundError(f"{out} has no checkpoint to resume from (one is written every checkpoint_every "
                                 "updates); train it again instead")
-    recorded = json.loads((out / "run.json").read_text())
+    recorded = _read_json_object(out / "run.json", "the settings of the run")
     names = {f.name for f in fields(TrainSettings)}
     settings = TrainSettings(**{**{k: v for k, v in recorded.items() if k in names}, "out": str(out)})
-    settings.check()
-    info = json.loads((out / CHECKPOINT_INFO_FILE).read_text())
+    try:
+        settings.check()
+    except (ValueError, TypeError) as error:  # TypeError: a value of another type than any run.json holds
+        raise ValueError(f"{out / 'run.json'}: {error}") from error
+    info = _read_json_object(out / CHECKPOINT_INFO_FILE, "the checkpoint's step counts")
+    total = info.get("total_timesteps")
+    if isinstance(total, bool) or not isinstance(total, int) or total < 1:
+        raise ValueError(f"{out / CHECKPOINT_INFO_FILE}: total_timesteps={total!r}; expected a positive integer "
+                         "(the file is damaged: train the run again instead)")
     model = algorithm_class(settings.algo).load(out / CHECKPOINT_FILE, device=settings.device)
     env = HazardWorldVecEnv(settings.kind, settings.n_envs, seed=settings.seed, split="train",
                             data_dir=settings.data_dir, text_source=settings.text_source, **settings.env_kwargs)
     model.set_env(env)
     model.tensorboard_log = str(out / "tb")
-    log(f"resuming {out} at {model.num_timesteps} of {info['total_timesteps']} env steps")
-    return _learn_and_evaluate(settings, model, info["total_timesteps"], progress, {}, reset_num_timesteps=False,
+    log(f"resuming {out} at {model.num_timesteps} of {total} env steps")
+    return _learn_and_evaluate(settings, model, total, progress, {}, reset_num_timesteps=False,
                                callback=callback, log=update_log)
+
+
+def _read_json_object(path: Path, holding: str) -> dict:
+    """The JSON object of ``path`` (a file of a run folder, which holds ``holding``); ``ValueError`` naming the file
+    when it is not JSON or not an object."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path} is not JSON ({error}); it should hold {holding}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} holds a JSON {type(data).__name__}, not an object; it should hold {holding}")
+    return data
 
 
 def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, progress: bool, timings: dict,
@@ -310,27 +373,44 @@ def _learn_and_evaluate(settings: TrainSettings, model, total_timesteps: int, pr
     return summary
 
 
-def _new_model(settings: TrainSettings, env, out: Path, progress: bool, log, timings: dict):
-    """A fresh model of ``settings`` (pre-training its interpreter first when PolcoPolicy has none)."""
-    interpreter = settings.interpreter
-    if settings.policy == "PolcoPolicy" and not settings.ground_truth and interpreter is None:
-        interpreter = _pretrain(settings, out, progress, log, timings)
-    return build_model(settings, env, out, interpreter)
-
-
 def build_model(settings: TrainSettings, env, out: Path, interpreter: str | None = None):
     """The model ``polco train`` trains for ``settings`` on ``env`` (TensorBoard logs in ``out/tb``), with
-    ``interpreter`` (default: ``settings.interpreter``) for a learned-input PolcoPolicy."""
+    ``interpreter`` (default: ``settings.interpreter``) for a learned-input PolcoPolicy.
+
+    :raises ValueError: the model cannot be built from these settings (the message says why)
+    """
     policy_kwargs = dict(settings.policy_kwargs)
     if settings.policy == "PolcoPolicy":
         if settings.ground_truth:
             policy_kwargs["ground_truth"] = True
         else:
             policy_kwargs["interpreter"] = interpreter or settings.interpreter
+    return _construct(settings, env, policy_kwargs, seed=settings.seed, tensorboard_log=str(out / "tb"),
+                      device=settings.device)
 
+
+def _check_buildable(settings: TrainSettings) -> None:
+    """Build a stand-in for the model of a run that pre-trains its interpreter first: a ground-truth PolcoPolicy of
+    the same hyperparameters and ``policy_kwargs``, on an env of its own, on the CPU and with no seed (the global
+    generators of numpy and random are left alone), so that a setting that cannot build fails before Stage 1."""
+    from sb3_polco.envs.vec_env import HazardWorldVecEnv
+
+    env = HazardWorldVecEnv(settings.kind, settings.n_envs, split="train", data_dir=settings.data_dir,
+                            text_source=settings.text_source, **settings.env_kwargs)
+    policy_kwargs = {key: value for key, value in settings.policy_kwargs.items() if key != "interpreter"}
+    _construct(settings, env, {**policy_kwargs, "ground_truth": True}, seed=None, device="cpu")
+
+
+def _construct(settings: TrainSettings, env, policy_kwargs: dict, **kwargs):
     algo_kwargs = {**default_hyperparameters(settings.algo, settings.n_envs, settings.kind), **settings.algo_kwargs}
-    return algorithm_class(settings.algo)(settings.policy, env, seed=settings.seed, policy_kwargs=policy_kwargs,
-                                          tensorboard_log=str(out / "tb"), device=settings.device, **algo_kwargs)
+    try:
+        return algorithm_class(settings.algo)(settings.policy, env, policy_kwargs=policy_kwargs, **kwargs,
+                                              **algo_kwargs)
+    except Exception as error:  # what the checks of the settings let through: SB3's assertions, torch's errors
+        reason = " ".join(str(error).split()) or type(error).__name__
+        raise ValueError(f"the {settings.algo} model cannot be built from these settings "
+                         f"(policy_kwargs {settings.policy_kwargs}, algo_kwargs {settings.algo_kwargs}): "
+                         f"{reason}") from error
 
 
 def continuation_seed(seed: int, num_timesteps: int) -> int:
@@ -398,7 +478,7 @@ def _stage1_settings(settings: TrainSettings):
 def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:
     """Refuse to replace a run folder's ``interpreter.pt`` of other Stage-1 settings without ``overwrite``."""
     path = settings.out_dir / "interpreter.pt"
-    if settings.policy != "PolcoPolicy" or settings.ground_truth or settings.interpreter or settings.trained_agent:
+    if settings.no_pretraining_reason:
         return
     if path.exists() and not overwrite:
         differences = _stage1_differences(path, _stage1_settings(settings), settings)

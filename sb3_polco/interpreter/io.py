@@ -14,6 +14,8 @@ crash never leaves a half-written model behind.
 from __future__ import annotations
 
 import os
+import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -81,7 +83,8 @@ def read_payload(path: str | os.PathLike) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types on corrupt input (pickle, zip, EOF, runtime)
-        raise InterpreterFileError(f"{path}: not a readable interpreter model file ({type(err).__name__}: {err})") from err
+        # torch's own message runs to several lines (how to load without weights_only): kept as the cause
+        raise InterpreterFileError(f"{path} is not an interpreter file ({_unreadable(path, err)})") from err
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise InterpreterFileError(f"{path}: not a constraint interpreter file (no {FORMAT!r} format tag)")
     if payload.get("version") != VERSION:
@@ -89,7 +92,39 @@ def read_payload(path: str | os.PathLike) -> dict[str, Any]:
     missing = [k for k in ("kind", "config", "vocabulary", "tokenizer", "state_dict") if k not in payload]
     if missing:
         raise InterpreterFileError(f"{path}: interpreter file lacks {', '.join(missing)}")
+    damaged = [k for k in ("config", "vocabulary", "tokenizer", "state_dict") if not isinstance(payload[k], dict)]
+    if damaged:
+        raise InterpreterFileError(f"{path}: damaged interpreter file: its {', '.join(damaged)} is not a dict")
     return payload
+
+
+def _unreadable(path: Path, err: Exception) -> str:
+    """Why ``torch.load(weights_only=True)`` could not read ``path``, in a few words."""
+    if isinstance(err, pickle.UnpicklingError) and zipfile.is_zipfile(path):
+        return "a torch file holding other objects than tensors and plain data, which are not loaded"
+    return "not a torch file, or a damaged one"
+
+
+def _first_line(err: Exception) -> str:
+    return (str(err).strip().splitlines() or [type(err).__name__])[0]
+
+
+def _mismatch(model: ConstraintInterpreter, state_dict: dict) -> str:
+    """How a saved ``state_dict`` differs from the weights of ``model``, in one line with an example of each."""
+    expected = model.state_dict()
+    missing = [k for k in expected if k not in state_dict]
+    unexpected = [k for k in state_dict if k not in expected]
+    reshaped = [k for k in expected if k in state_dict and getattr(state_dict[k], "shape", None) != expected[k].shape]
+    counts = f"{len(missing)} missing and {len(unexpected)} unexpected weights"
+    counts += f", {len(reshaped)} of another shape" if reshaped else ""
+    examples = ([f"missing {k}" for k in missing[:1]] + [f"unexpected {k}" for k in unexpected[:1]]
+                + [f"{k} {_shape(state_dict[k])} instead of {tuple(expected[k].shape)}" for k in reshaped[:1]])
+    return counts + (f", e.g. {'; '.join(examples)}" if examples else "")
+
+
+def _shape(value: Any) -> str:
+    shape = getattr(value, "shape", None)
+    return type(value).__name__ if shape is None else str(tuple(shape))
 
 
 def payload_members(payload: dict[str, Any]) -> int:
@@ -124,10 +159,13 @@ def load_interpreter(
         model = ConstraintInterpreter(config, vocabulary)
         if (tokenizer.max_length, tokenizer.n_buckets) != (config.mission_length, config.n_buckets):
             raise ValueError("tokenizer settings differ from the model config")
-        model.load_state_dict(payload["state_dict"])
     except SentenceModelError as err:
         raise InterpreterFileError(f"{path}: {err}") from err
     except (ValueError, TypeError, KeyError, RuntimeError) as err:
-        raise InterpreterFileError(f"{path}: inconsistent interpreter file: {err}") from err
+        raise InterpreterFileError(f"{path}: inconsistent interpreter file: {_first_line(err)}") from err
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except (TypeError, RuntimeError) as err:  # torch lists every key: the full text is kept as the cause
+        raise InterpreterFileError(f"{path} does not match its config: {_mismatch(model, payload['state_dict'])}") from err
     model.info = dict(payload.get("info", {}))
     return model.to(device).eval()

@@ -20,6 +20,7 @@ import math
 import os
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -92,6 +93,30 @@ class PretrainSettings:
 
     #: settings older files record that no longer exist, with the value that trained what this code trains
     REMOVED: ClassVar[dict[str, Any]] = {"shuffle_labels": False}
+    #: the float settings: what each must be, and the test of a finite value (a learning rate of 0 learns nothing,
+    #: a negative one climbs the loss; a fraction of 1 leaves nothing to fit)
+    RANGES: ClassVar[dict[str, tuple[str, Callable[[float], bool]]]] = {
+        "lr": ("> 0", lambda v: v > 0),
+        "threshold_lr": ("> 0", lambda v: v > 0),
+        "active_weight": (">= 0", lambda v: v >= 0),
+        "word_dropout": ("in [0, 1)", lambda v: 0 <= v < 1),
+        "val_fraction": ("in [0, 1)", lambda v: 0 <= v < 1),
+        "val_trajectories": ("in [0, 1)", lambda v: 0 <= v < 1),
+    }
+
+    def check(self, name: Callable[[str], str] = str) -> None:
+        """Raise ``ValueError`` naming the first float setting that is not a finite number in its range (``lr`` may
+        be ``None``: the kind's); called before any rollout, so a NaN never reaches the weights.
+
+        :param name: how the message spells a setting (e.g. as the option ``--lr`` of the command that sets it)
+        """
+        for setting, (expected, within) in self.RANGES.items():
+            value = getattr(self, setting)
+            if setting == "lr" and value is None:
+                continue
+            number = not isinstance(value, bool) and isinstance(value, (int, float))
+            if not (number and math.isfinite(value) and within(value)):
+                raise ValueError(f"{name(setting)} must be a finite number {expected}, got {value!r}")
 
     def to_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "config"}
@@ -257,6 +282,22 @@ def _did_not_learn(kind: str, metrics: dict) -> str | None:
             f"({1.0 - constant_error:.4f}): the mask module did not learn; pre-train again with another --seed")
 
 
+def _diverged(s: PretrainSettings, what: str) -> ValueError:
+    return ValueError(f"pretrain {s.kind}: {what}: the weights diverged at the mask learning rate lr={s.lr:g}; "
+                      f"pre-train with a smaller one (nothing was saved)")
+
+
+def _check_finite(model: ConstraintInterpreter, metrics: dict | None, s: PretrainSettings) -> None:
+    """Refuse the trained model unless its weights and the kept epoch's validation losses are finite: huge but finite
+    weights can still give NaN predictions (inf - inf), which a finite training loss does not show."""
+    bad = next((name for name, p in model.state_dict().items() if p.is_floating_point() and not torch.isfinite(p).all()),
+               None)
+    if bad is not None:
+        raise _diverged(s, f"weight {bad} is not finite")
+    if metrics is not None and not (math.isfinite(metrics["bce"]) and math.isfinite(metrics["mse"])):
+        raise _diverged(s, f"the validation loss is not finite (bce {metrics['bce']}, mse {metrics['mse']})")
+
+
 def _copy(module: torch.nn.Module) -> dict:
     return {k: v.detach().clone() for k, v in module.state_dict().items()}
 
@@ -285,6 +326,7 @@ def pretrain(
     kind = s.kind
     if s.trajectories < 2 or s.epochs < 1 or s.rollout_length < 1:
         raise ValueError("pretrain: need trajectories >= 2, epochs >= 1 and rollout_length >= 1")
+    s.check(lambda setting: f"pretrain: {setting}")
     log = log or (lambda *_: None)
     old_threads = torch.get_num_threads()
     torch.set_num_threads(s.threads or min(4, os.cpu_count() or 1))
@@ -360,6 +402,7 @@ def join_interpreters(
     source: TextSource | None = None,
     data_dir: str | None = None,
     text_source: str = "auto",
+    names: list[str] | None = None,
 ) -> tuple[ConstraintInterpreter, dict]:
     """Join interpreters pre-trained apart (e.g. in parallel, ``polco pretrain --seed K --split-seed S``) into
     one deep ensemble, scored on their shared validation part.
@@ -372,9 +415,12 @@ def join_interpreters(
     :param models: loaded interpreters (:func:`~sb3_polco.interpreter.io.load_interpreter`), each with the
         report ``polco pretrain`` saved in its ``info``
     :param source: the train texts the members were pre-trained on (``None``: from ``data_dir``)
+    :param names: what the messages call each of ``models`` (e.g. its file; ``None``: "model <i>")
     :return: ``(ensemble in eval mode, report)``, the report as :func:`pretrain_ensemble`'s
+    :raises ValueError: fewer than 2 members, members of other splits, or one member twice
     """
-    singles, reports = [], []
+    names = list(names) if names is not None else [f"model {i}" for i in range(len(models))]
+    singles, reports, labels = [], [], []
     for i, model in enumerate(models):
         info = getattr(model, "info", None) or {}
         k = model.config.members
@@ -385,9 +431,11 @@ def join_interpreters(
                              f"{k} member(s); join files written by `polco pretrain`")
         singles += parts
         reports += recorded
+        labels += [names[i]] if k == 1 else [f"{names[i]} (member {j})" for j in range(k)]
     if len(singles) < 2:
         raise ValueError(f"join_interpreters: got {len(singles)} member(s) in all; an ensemble needs at least 2")
     settings = [_recorded_settings(r) for r in reports]
+    _check_distinct_members(singles, settings, labels)
     first = settings[0]
     for j, other in enumerate(settings[1:], start=1):
         for name in (*_SPLIT_SETTINGS, "split_seed"):
@@ -412,6 +460,30 @@ def join_interpreters(
         "validation": _held_out_validation(ensemble, first, source),
     }
     return ensemble, report
+
+
+def _check_distinct_members(singles: list[ConstraintInterpreter], settings: list[PretrainSettings],
+                            labels: list[str]) -> None:
+    """Raise ``ValueError`` naming two members that are one model: the same weights (a copied file), or the same
+    settings and seed (pre-trained twice; only the thread count may differ, which changes the numerics alone). An
+    ensemble of one model twice would count it twice and look more certain than it is."""
+    for j in range(len(singles)):
+        for i in range(j):
+            if _same_weights(singles[i], singles[j]):
+                raise ValueError(f"join_interpreters: {labels[i]} and {labels[j]} have identical weights: one model "
+                                 f"twice; join models pre-trained with different --seed")
+            if dataclasses.replace(settings[i], threads=None) == dataclasses.replace(settings[j], threads=None):
+                raise ValueError(f"join_interpreters: {labels[i]} and {labels[j]} were pre-trained with the same "
+                                 f"settings and seed {settings[j].seed}: one model twice; join models pre-trained "
+                                 f"with different --seed")
+
+
+def _same_weights(a: ConstraintInterpreter, b: ConstraintInterpreter) -> bool:
+    x, y = a.state_dict(), b.state_dict()
+    # NaN equals NaN here: a copy of a file whose weights diverged is still a copy
+    return x.keys() == y.keys() and all(
+        x[k].shape == y[k].shape and torch.allclose(x[k], y[k], rtol=0, atol=0, equal_nan=True) for k in x
+    )
 
 
 def _recorded_settings(report: dict) -> PretrainSettings:
@@ -519,6 +591,9 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
                 scheduler.step()
                 bce, mse = bce_t.item(), mse_t.item()
             bce_sum, mse_sum = bce_sum + bce, mse_sum + mse
+            if not (math.isfinite(bce) and math.isfinite(mse)):
+                bar.close()
+                raise _diverged(s, f"the training loss is {bce + mse} in epoch {epoch + 1}")
             bar.update(1)
             bar.set_postfix(bce=f"{bce:.4f}", mse=f"{mse:.3f}")
         row = {
@@ -543,6 +618,7 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
         model.threshold_module.load_state_dict(threshold_state)
         best_metrics = validation_metrics(model, val)
     model.eval()
+    _check_finite(model, best_metrics if val is not None else None, s)
     note = _did_not_learn(kind, best_metrics) if val is not None else None
     notes = [note] if note else []
     if note:

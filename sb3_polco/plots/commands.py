@@ -10,12 +10,13 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import sys
 
 from sb3_polco.algos.defaults import ALGOS
 from sb3_polco.cli.arguments import positive_int, seed_int
 from sb3_polco.envs.registration import ENV_IDS
-from sb3_polco.utils import check_output_file
+from sb3_polco.utils import check_output_dir, check_output_file
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -27,6 +28,17 @@ def _size(text: str) -> tuple[int, int]:
     if width < 1 or height < 1:
         raise argparse.ArgumentTypeError(f"expected a positive size, got {text!r}")
     return width, height
+
+
+def _fps(text: str) -> float:
+    """argparse type: frames per second, a finite number > 0 (``float`` alone accepts "nan" and "inf")."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite frame rate > 0 (e.g. 5), got {text!r}")
+    return value
 
 
 def _steps(text: str) -> list[int]:
@@ -75,7 +87,13 @@ def cmd_plot_curves(args: argparse.Namespace) -> int:
     from sb3_polco.plots.curves import DEFAULT_METRICS, parse_run_spec, plot_curves
 
     check_output_file(args.out, args.overwrite)
-    methods = dict(parse_run_spec(spec) for spec in args.run)
+    methods = {}
+    for spec in args.run:
+        label, runs = parse_run_spec(spec)
+        if label in methods:  # a dict would keep only the last: one method's runs silently dropped
+            raise ValueError(f"--run {spec!r}: label {label!r} given twice; give each method one --run "
+                             "(several globs: LABEL=GLOB,GLOB)")
+        methods[label] = runs
     metrics = [tag.strip() for tag in args.metrics.split(",") if tag.strip()] if args.metrics else DEFAULT_METRICS
     path = plot_curves(methods, args.out, metrics=metrics, x=args.x, batch_size=args.batch_size,
                        smoothing=args.smooth, size_px=args.size, dpi=args.dpi, title=args.title,
@@ -86,8 +104,13 @@ def cmd_plot_curves(args: argparse.Namespace) -> int:
 
 def cmd_plot_dashboard(args: argparse.Namespace) -> int:
     """Write the custom-scalars layout of docs/DASHBOARD.md under a TensorBoard log folder."""
+    from pathlib import Path
+
     from sb3_polco.plots.dashboard import write_dashboard_layout
 
+    # Checked first: TensorBoard's writer would fail on a file with an OSError (a traceback) or make folders first.
+    check_output_dir(args.logdir, "--logdir")
+    check_output_dir(Path(args.logdir) / args.name, "the layout's folder")
     folder = write_dashboard_layout(args.logdir, args.name)
     print(f"wrote the custom-scalars layout to {folder}; open: tensorboard --logdir {args.logdir} (CUSTOM SCALARS tab)")
     return 0
@@ -219,6 +242,6 @@ def register(subparsers) -> None:
     render.add_argument("--episodes", type=positive_int, default=1)
     render.add_argument("--mask", default="auto", choices=("auto", "predicted", "true", "none"),
                         help="overlay (auto: predicted if there is an interpreter, else true)")
-    render.add_argument("--fps", type=float, default=5.0)
+    render.add_argument("--fps", type=_fps, default=5.0, help="frames per second (default: 5)")
     render.add_argument("--json", action="store_true", help="print a JSON summary")
     render.set_defaults(func=cmd_render)

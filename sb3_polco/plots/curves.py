@@ -173,7 +173,8 @@ def plot_curves(
 
     :param methods: label -> run folders (one per seed), e.g. ``{"POLCO": ["runs/pcpo-s0", "runs/pcpo-s1"]}``
     :param out: the PNG file
-    :param metrics: scalar tags, or ``(tag, axis label)`` pairs (default: :data:`DEFAULT_METRICS`)
+    :param metrics: scalar tags, or ``(tag, axis label)`` pairs (default: :data:`DEFAULT_METRICS`); a tag given
+        that no run logged is refused (``ValueError`` listing the logged ones)
     :param x: "updates" (policy updates, as in Fig. 11) or "steps" (env steps)
     :param batch_size: env steps per update for ``x="updates"`` (default: inferred per run, :func:`batch_size_of`)
     :param smoothing: trailing moving-average window applied to each run before averaging (1: none)
@@ -197,6 +198,8 @@ def plot_curves(
     for label, runs in data.items():
         if not runs:
             raise ValueError(f"method {label!r} has no run folders")
+    if metrics is not DEFAULT_METRICS:
+        _check_logged([tag for tag, _ in panels], data)
 
     width, height = size_px or (400 * len(panels), 320)
     with style_context(font_size):
@@ -209,6 +212,15 @@ def plot_curves(
         if title:
             figure.suptitle(title)
         return save_figure(figure, out, dpi)
+
+
+def _check_logged(tags: Sequence[str], data: Mapping[str, list[dict[str, Scalars]]]) -> None:
+    """Raise ``ValueError`` naming each of ``tags`` that no run of ``data`` logged, with the tags they did log: a
+    misspelt metric would otherwise be an empty panel. (A default panel no run has keeps its "not logged" note.)"""
+    logged = {tag for runs in data.values() for run in runs for tag, scalars in run.items() if len(scalars.steps)}
+    missing = [tag for tag in tags if tag not in logged]
+    if missing:
+        raise ValueError(f"no run logged {', '.join(missing)}; the runs logged: {', '.join(sorted(logged)) or 'nothing'}")
 
 
 def _draw_panel(ax, tag: str, ylabel: str, data: Mapping[str, list[dict[str, Scalars]]], x: str,

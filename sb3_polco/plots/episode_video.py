@@ -8,6 +8,7 @@ imageio's ffmpeg plugin.
 
 from __future__ import annotations
 
+import math
 import os
 import textwrap
 from collections.abc import Sequence
@@ -158,8 +159,8 @@ class VideoWriter:
         self.fps = fps
         self.n_frames = 0
         suffix = self.path.suffix.lower()
-        if fps <= 0:
-            raise ValueError(f"fps={fps!r}; expected a positive number")
+        if not (math.isfinite(fps) and fps > 0):  # NaN passes a comparison; inf would make zero-length frames
+            raise ValueError(f"fps={fps!r}; expected a finite positive number")
         if suffix not in (".gif", ".mp4"):
             raise ValueError(f"{self.path}: expected a .gif or .mp4 file name")
         self.path.parent.mkdir(parents=True, exist_ok=True)

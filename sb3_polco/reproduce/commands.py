@@ -10,8 +10,18 @@ import textwrap
 from sb3_polco.cli.arguments import int_at_least, positive_int, run
 from sb3_polco.reproduce.tables import TABLES
 
-#: argparse type of a seed: a non-negative integer
-seed = int_at_least(0, "seeds must be non-negative integers (e.g. --seeds 0 1 2)")
+_non_negative = int_at_least(0, "seeds must be non-negative integers (e.g. --seeds 0 1 2)")
+
+
+def seed(text: str) -> int:
+    """argparse type of a seed: an integer from 0 to :data:`~sb3_polco.reproduce.jobs.MAX_SEED` (a larger one would
+    fail in every job, after Stage 1, with a traceback)."""
+    from sb3_polco.reproduce.jobs import seed_range_error
+
+    value = _non_negative(text)
+    if (error := seed_range_error(value)) is not None:
+        raise argparse.ArgumentTypeError(error)
+    return value
 
 
 def _catalogue() -> str:

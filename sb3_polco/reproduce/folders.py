@@ -21,7 +21,7 @@ import platform
 import re
 from pathlib import Path
 
-from sb3_polco.constraints import KINDS
+from sb3_polco.constraints import KINDS, Kind
 from sb3_polco.reproduce.execute import EVAL_FILE
 from sb3_polco.reproduce.jobs import INTERPRETERS, Job, Pretraining
 from sb3_polco.reproduce.tables import TABLES, Table
@@ -85,10 +85,23 @@ def job_state(out: Path, job: Job) -> str:
 
 
 def _read_json(path: Path) -> dict:
+    """A run's JSON record; ``ValueError`` naming the file if it is not a JSON object with a ``settings`` object."""
     try:
-        return json.loads(path.read_text())
+        data = json.loads(path.read_text())
     except (OSError, ValueError) as error:
         raise ValueError(f"{path}: not readable as JSON ({error}); move its folder away to redo the run") from None
+    # Hand-edited or written by something else: an array or a number where the runner writes an object
+    if not isinstance(data, dict):
+        problem = f"a JSON {_json_type(data)}, not an object"
+    elif not isinstance(data.get("settings", {}), dict):
+        problem = f"its settings are a JSON {_json_type(data['settings'])}, not an object"
+    else:
+        return data
+    raise ValueError(f"{path}: not a run record of `polco reproduce` ({problem}); move its folder away to redo the run")
+
+
+def _json_type(value) -> str:
+    return {list: "array", str: "string", bool: "boolean", type(None): "null"}.get(type(value), "number")
 
 
 def check_recorded(out: Path, job: Job) -> None:
@@ -159,8 +172,13 @@ def _compare_settings(path: Path, which: str, recorded: dict, requested: dict) -
                              f"sb3_polco?); this invocation asks for {key}={value!r}; use another --out, or move "
                              f"the file away to pre-train it again")
         if recorded[key] != value:
-            raise ValueError(f"{path}{which} was pre-trained with {key}={recorded[key]!r}, but this invocation asks "
-                             f"for {key}={value!r}; use the same Stage-1 options or another --out")
+            raise ValueError(f"{path}{which} was pre-trained with {key}={_shown(recorded[key])!r}, but this invocation "
+                             f"asks for {key}={_shown(value)!r}; use the same Stage-1 options or another --out")
+
+
+def _shown(value):
+    """``value`` as the message shows it: a :class:`~sb3_polco.constraints.Kind` by its name, not the enum's repr."""
+    return value.value if isinstance(value, Kind) else value
 
 
 def move_aside(out: Path, job: Job) -> Path:
@@ -183,6 +201,16 @@ def _alive(pid) -> bool:
     return True
 
 
+def _holder(path: Path) -> dict | None:
+    """The ``{"host", "pid"}`` a lock file records, or ``None`` if it records no such thing (an empty or damaged
+    file, or one an invocation opened a moment ago and has not yet written)."""
+    try:
+        holder = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return holder if isinstance(holder, dict) and {"host", "pid"} <= holder.keys() else None
+
+
 @contextlib.contextmanager
 def lock(out: Path):
     """Hold ``OUT/.lock`` while running: two invocations on one folder would redo each other's jobs.
@@ -197,11 +225,11 @@ def lock(out: Path):
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             break
         except FileExistsError:
-            try:
-                holder = json.loads(path.read_text() or "{}")
-            except (OSError, ValueError):
-                holder = {}
-            if holder.get("host") == me["host"] and not _alive(holder.get("pid")):
+            holder = _holder(path)
+            if holder is None:
+                raise FileExistsError(f"{path} is empty or damaged (no pid and host of a `polco reproduce`): if no "
+                                      f"other `polco reproduce` uses {out}, delete {path} and run again") from None
+            if holder["host"] == me["host"] and not _alive(holder["pid"]):
                 path.unlink(missing_ok=True)  # its process is gone
                 continue
             raise FileExistsError(f"{out} is in use by another `polco reproduce` (pid {holder.get('pid')} on "

@@ -25,14 +25,29 @@ def interpreter_path(kind: str) -> str:
     return f"{INTERPRETERS}/{kind}.pt"
 
 
+#: the largest training seed: its evaluation seed, ``TEST_SEED_OFFSET`` above it, stays below 2**31, so ``polco
+#: evaluate --seed`` can replay the run and every generator (numpy's legacy one: below 2**32) takes both
+MAX_SEED = 2**31 - 1 - TEST_SEED_OFFSET
+
+
+def seed_range_error(seed: int) -> str | None:
+    """Why ``seed`` (an int) is no training seed of a run, else ``None``."""
+    if not 0 <= seed <= MAX_SEED:
+        return (f"seeds must be from 0 to {MAX_SEED:,} (the evaluation seed is {TEST_SEED_OFFSET:,} + seed, below "
+                f"2**31), got {seed}")
+    return None
+
+
 def check_seeds(seeds) -> list[int]:
-    """``seeds`` as a list of distinct non-negative integers; ``ValueError`` naming a bad one."""
+    """``seeds`` as a list of distinct integers from 0 to :data:`MAX_SEED`; ``ValueError`` naming a bad one."""
     if isinstance(seeds, (str, int)) or not isinstance(seeds, Sequence) or not seeds:
         raise ValueError(f"seeds={seeds!r}; expected a non-empty list of integers, e.g. --seeds 0 1 2")
     out = []
     for seed in seeds:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed {seed!r}; expected a non-negative integer, e.g. --seeds 0 1 2")
+        if (error := seed_range_error(seed)) is not None:
+            raise ValueError(error)
         if seed in out:
             raise ValueError(f"seed {seed} is given twice")
         out.append(seed)

@@ -37,8 +37,9 @@ def select_keys(kind: str, keys: Iterable[str] | None = None) -> list[str]:
     if not keys:
         raise ValueError(f"keys= must name at least one {kind} key; expected some of {', '.join(known)}")
     for key in keys:
+        # Not "in keys=": the message reaches command-line users too (--key); it lists the kind's keys.
         if key not in known:
-            raise ValueError(f"unknown {kind} constraint key {key!r} in keys=; expected some of {', '.join(known)}")
+            raise ValueError(f"unknown {kind} constraint key {key!r}; the {kind} keys are {', '.join(known)}")
     return sorted(set(keys))
 
 

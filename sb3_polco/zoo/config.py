@@ -44,7 +44,7 @@ from typing import Any, Literal, get_args, get_origin
 
 import yaml
 
-from sb3_polco.algos.defaults import ALGOS
+from sb3_polco.algos.defaults import ALGOS, out_of_range
 from sb3_polco.cli.training import POLICIES
 from sb3_polco.envs.registration import kind_of
 from sb3_polco.interpreter.cache import PretrainedInterpreter
@@ -345,8 +345,8 @@ def _check_algo_value(check: _Checker, key: str, value: Any, param: inspect.Para
         if head != "lin" or not _is_float(tail) or float(tail) <= 0:
             raise check.fail(key, value, "a number or lin_<value> (linear decay, e.g. lin_1e-3)")
         return LinearSchedule(float(tail))
-    if value is None and (form.endswith("_or_null") or param.default is None):
-        return None
+    if value is None and (form.endswith("_or_null") or param.default is None or type(None) in get_args(param.annotation)):
+        return None  # the last: recovery_kl_factor, a number by its default, None by its annotation
     if form == "choice":
         if value not in choices:
             raise check.fail(key, value, f"one of {', '.join(map(str, choices))}")
@@ -394,9 +394,25 @@ def _zoo_policies() -> tuple[str, ...]:
     return (*POLICIES, *sorted(set(policy_aliases) - set(POLICIES)))
 
 
+def _is_layer_sizes(value: Any) -> bool:
+    return isinstance(value, (list, tuple)) and all(_is_positive_int(size) for size in value)
+
+
+def _is_net_arch(value: Any) -> bool:
+    """Whether ``value`` is an SB3 ``net_arch``: layer sizes (positive integers) shared by actor and critic, or a
+    mapping of ``pi`` and ``vf`` to their own."""
+    if isinstance(value, dict):
+        return bool(value) and set(value) <= {"pi", "vf"} and all(map(_is_layer_sizes, value.values()))
+    return _is_layer_sizes(value)
+
+
 def _check_policy_kwarg(check: _Checker, key: str, item: Any, policy: str) -> Any:
     """One ``policy_kwargs`` entry, checked against the policy's arguments."""
     name = f"policy_kwargs.{key}"
+    if key == "net_arch" and not _is_net_arch(item):
+        # Caught here, not as torch's "negative dimension" while the model is built.
+        raise check.fail(name, item, "a list of layer sizes (positive integers), or a mapping of pi and vf to such "
+                                     "lists, e.g. [64, 64] or {pi: [64], vf: [64]}")
     if key in _CLASS_KWARGS and isinstance(item, type) and issubclass(item, _CLASS_KWARGS[key]()):
         return item  # from a dict(...) string: nn.ReLU, th.optim.Adam (rl-zoo's forms)
     if key in _PYTHON_OBJECTS:
@@ -546,6 +562,9 @@ def check_entry(
     for key, value in entry.items():
         if key not in ("policy", "policy_kwargs"):
             _check_key(check, key, value, params, out, for_zoo)
+    # Ranges after types, and once every key is read: cost_limit's depends on the constraint.
+    if bad := out_of_range(algo, kind, out["algo_kwargs"], defaults=not for_zoo):
+        raise check.fail(*bad)
     kwargs, fields = _check_policy_kwargs(check, entry.get("policy_kwargs"), policy, kind, for_zoo)
     out["policy_kwargs"] = kwargs
     out.update(fields)

@@ -342,7 +342,9 @@ class CostTRPO(TRPO):
             raise ValueError(f"{path} cannot be loaded as a {cls.__name__} model: {reason}") from error
         saved = getattr(model, "algorithm_name", cls.__name__)  # models saved before the name was kept lack it
         if saved != cls.__name__:
-            raise ValueError(f"{path} holds a {saved} model, not {cls.__name__}: load it with {saved}.load")
+            # The command line picks the class with --algo: name that option too, as the unsafe-pickle refusal does.
+            raise ValueError(f"{path} holds a {saved} model, not {cls.__name__}: load it with {saved}.load "
+                             f"(command line: --algo {saved.lower()})")
         _restore_older_policy_defaults(model, saved_format)
         if env is not None:
             model.set_env(env, force_reset=force_reset)

@@ -145,8 +145,12 @@ def restricted_loads(data: bytes, entry: str = "?") -> Any:
 
 
 def read_data_json(path: str | os.PathLike | io.BufferedIOBase) -> dict[str, Any]:
-    """The ``data`` entry of a model zip, parsed (``{}`` if it has none). ``path`` is resolved as SB3's ``load``
-    does (``.zip`` added when the name has none); a file object is left at its position."""
+    """The ``data`` entry of a model zip, parsed. ``path`` is resolved as SB3's ``load`` does (``.zip`` added when
+    the name has none); a file object is left at its position.
+
+    :raises ValueError: not a model file: not a zip, or a zip without SB3's ``data`` entry (another zip, a
+        ``torch.save`` file renamed ``.zip``), or one whose ``data`` is not a JSON object; the message names the file
+    """
     from stable_baselines3.common.save_util import open_path
 
     owned = isinstance(path, (str, os.PathLike))
@@ -155,8 +159,12 @@ def read_data_json(path: str | os.PathLike | io.BufferedIOBase) -> dict[str, Any
     try:
         with zipfile.ZipFile(file) as archive:
             if "data" not in archive.namelist():
-                return {}
-            return json.loads(archive.read("data").decode())
+                # Refused here, not left to SB3's load: it would fail later with a bare AssertionError.
+                raise ValueError(f"{path} is not a model file (a zip without the 'data' entry of a saved SB3 model)")
+            data = json.loads(archive.read("data").decode())
+        if not isinstance(data, dict):
+            raise ValueError(f"{path} is not a model file (its 'data' entry is not a JSON object)")
+        return data
     except zipfile.BadZipFile as error:
         raise ValueError(f"{path} is not a model file (not a zip archive)") from error
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
