@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from sb3_polco.constraints import ENTITIES, all_keys, parse_key
+from sb3_polco.interpreter.text_source import DictTextSource
 from sb3_polco.text import (
     CrowdTextSource,
     HashingTokenizer,
@@ -159,6 +160,16 @@ def test_unknown_split_and_keys_are_errors(tmp_path):
     _write(tmp_path, "budgetary", "train", _valid("budgetary"))
     with pytest.raises(ValueError, match="unknown budgetary constraint key 'agrasslava'"):
         CrowdTextSource("budgetary", data_dir=tmp_path, keys=["agrasslava"])
+
+
+def test_a_lavawall_text_under_no_lava_key_names_the_key():
+    # Lavawall drops the non-lava keys of a budgetary file, but a text given only under such a key (`polco render
+    # --env HazardWorld-Lavawall-v0 --key grass3 --text ...`) must be named, not reported as an empty key list.
+    assert DictTextSource("lavawall", {"lava2": ["a"], "grass3": ["b"]}).keys == ["lava2"]
+    with pytest.raises(ValueError) as error:
+        DictTextSource("lavawall", {"grass3": ["Avoid grass."]})
+    assert str(error.value) == ("no lavawall constraint key among grass3; the lavawall keys are lava0, lava1, lava2, "
+                                "lava3, lava4, lava5")
 
 
 # --- make_text_source ---------------------------------------------------------------------------

@@ -29,7 +29,11 @@ class DictTextSource(TextSource):
         kind = Kind(kind)
         known = all_keys(kind)
         if kind is Kind.LAVAWALL:
-            texts = {k: v for k, v in texts.items() if k in known}
+            served = {k: v for k, v in texts.items() if k in known}
+            if texts and not served:  # else the error would be an empty key list, not the keys given
+                raise ValueError(f"no {kind} constraint key among {', '.join(texts)}; the {kind} keys are "
+                                 f"{', '.join(known)}")
+            texts = served
         for key, values in texts.items():
             if key not in known:
                 raise ValueError(f"unknown {kind} constraint key {key!r}; expected some of {', '.join(known)}")
