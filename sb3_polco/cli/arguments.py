@@ -37,6 +37,11 @@ MAX_SEED = 2**31 - 1
 #: take to replay it.
 MAX_TRAIN_SEED = MAX_SEED - 10_000
 
+def option_name(field: str) -> str:
+    """The command-line option of a settings field: ``n_envs`` -> ``--n-envs``."""
+    return "--" + field.replace("_", "-")
+
+
 #: argparse type: an integer >= 1
 positive_int = int_at_least(1, "expected a positive integer")
 #: argparse type: a seed, 0..MAX_SEED

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from sb3_polco.cli.arguments import positive_int, run, seed_int
+from sb3_polco.cli.arguments import option_name, positive_int, run, seed_int
 from sb3_polco.interpreter.cache import PretrainedInterpreter
 from sb3_polco.utils import check_output_file
 
@@ -46,7 +46,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(settings, name)}")
     if args.members < 1:
         raise ValueError(f"--members must be >= 1, got {args.members}")
-    settings.check(_option)  # --lr nan would train NaN weights and save them
+    settings.check(option_name)  # --lr nan would train NaN weights and save them
     quiet = args.json
     model, report = pretrain_members(
         settings,
@@ -72,11 +72,6 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         )
         print(f"saved {args.kind} interpreter to {path} ({report['total_time_s']:.0f}s, {report['threads']} threads)\n{val}")
     return 0
-
-
-def _option(setting: str) -> str:
-    """The option of ``polco pretrain`` that sets a :class:`~sb3_polco.interpreter.stage1.PretrainSettings` field."""
-    return f"--{setting.replace('_', '-')}"
 
 
 def _load_model(args: argparse.Namespace):

@@ -11,7 +11,7 @@ import functools
 import json
 import sys
 
-from sb3_polco.cli.arguments import int_at_least, positive_int, run, seed_int, train_seed_int
+from sb3_polco.cli.arguments import int_at_least, option_name, positive_int, run, seed_int, train_seed_int
 from sb3_polco.cli.interpreter_commands import register as register_interpreter_commands
 from sb3_polco.cli.summarize import register as register_summarize_command
 from sb3_polco.constraints import KINDS
@@ -119,18 +119,13 @@ def _train_settings(args: argparse.Namespace):
     settings = TrainSettings(**{**values, **given})
     stage1 = [name for name in _STAGE1_OPTIONS if name in given]
     if stage1 and settings.no_pretraining_reason:
-        raise ValueError(f"{_option(stage1[0])} applies only when the interpreter is pre-trained here, and "
+        raise ValueError(f"{option_name(stage1[0])} applies only when the interpreter is pre-trained here, and "
                          f"{settings.no_pretraining_reason}")
     return settings
 
 
 #: the ``polco train`` options of Stage 1, which only a run that pre-trains its interpreter uses
 _STAGE1_OPTIONS = ("pretrain_trajectories", "pretrain_text_encoder", "pretrain_members")
-
-
-def _option(name: str) -> str:
-    """The command-line option of a TrainSettings field: ``n_envs`` -> ``--n-envs``."""
-    return "--" + name.replace("_", "-")
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -147,7 +142,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         others += [name for name in ("config", "hyperparams", "overwrite") if getattr(args, name)]
         if others:
             raise ValueError(f"--resume takes every setting from {args.resume}/run.json and continues the run in "
-                             f"place; give no other settings option (got {', '.join(map(_option, others))})")
+                             f"place; give no other settings option (got {', '.join(map(option_name, others))})")
         progress = not (args.json or args.quiet)
         summary = resume(args.resume, progress=progress, log=log, update_log=log if progress else None)
         return _print_train_summary(args, summary)

@@ -26,7 +26,7 @@ def load_evaluation(path: str | Path) -> dict:
     :raises ValueError: the file is not JSON, or holds no evaluation summary
     """
     path = Path(path)
-    file = path / EVAL_FILE if path.is_dir() else path
+    file = evaluation_file(path)
     if not file.is_file():
         where = f"folder {str(path)!r} has no {EVAL_FILE}" if path.is_dir() else f"{str(path)!r} not found"
         raise FileNotFoundError(where)
@@ -167,16 +167,15 @@ def register(sub) -> None:
 
 
 def evaluation_file(path: str | Path) -> Path:
-    """The evaluation file ``path`` names (a run folder's ``eval.json``), resolved: how one run given twice is told
-    (``RUN``, ``RUN/`` and ``RUN/eval.json`` are the same file)."""
+    """The evaluation file ``path`` names: a run folder's ``eval.json``, or ``path`` itself."""
     path = Path(path)
-    return (path / EVAL_FILE if path.is_dir() else path).resolve()
+    return path / EVAL_FILE if path.is_dir() else path
 
 
 def _cmd_summarize(args) -> int:
     summaries, files = {}, {}
     for run in args.runs:
-        file = evaluation_file(run)
+        file = evaluation_file(run).resolve()  # RUN, RUN/ and RUN/eval.json are one run
         if file in files:
             same = "given twice" if files[file] == run else f"the same evaluation as {files[file]!r} ({file})"
             raise ValueError(f"{run!r} is {same}: each run is averaged once")

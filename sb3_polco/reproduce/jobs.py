@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_polco.cli.arguments import MAX_TRAIN_SEED
 from sb3_polco.evaluation import TEST_SEED_OFFSET
 from sb3_polco.reproduce.tables import Method, Table
 
@@ -25,9 +26,9 @@ def interpreter_path(kind: str) -> str:
     return f"{INTERPRETERS}/{kind}.pt"
 
 
-#: the largest training seed: its evaluation seed, ``TEST_SEED_OFFSET`` above it, stays below 2**31, so ``polco
-#: evaluate --seed`` can replay the run and every generator (numpy's legacy one: below 2**32) takes both
-MAX_SEED = 2**31 - 1 - TEST_SEED_OFFSET
+#: the largest training seed, ``polco train``'s: its evaluation seed, ``TEST_SEED_OFFSET`` above it, stays below
+#: 2**31, so ``polco evaluate --seed`` can replay the run and every generator (numpy's legacy one: below 2**32) takes both
+MAX_SEED = MAX_TRAIN_SEED
 
 
 def seed_range_error(seed: int) -> str | None:
