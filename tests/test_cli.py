@@ -77,6 +77,18 @@ def test_evaluate_agent_json_and_breakdown(capsys):
     assert "--model FILE or --agent" in capsys.readouterr().err
 
 
+def test_evaluate_threads_sets_torch_threads(capsys):
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert main(["evaluate", "--env", "HazardWorld-Budgetary-v0", "--agent", "random", "--episodes", "2",
+                     "--n-envs", "2", "--text-source", "synthetic", "--threads", "1", "--json"]) == 0
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    capsys.readouterr()
+
+
 def test_train_end_to_end_tiny(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["train", "--env", "HazardWorld-Budgetary-v0", "--timesteps", "64", "--n-envs", "4",

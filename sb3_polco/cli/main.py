@@ -181,6 +181,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     kind = kind_of(args.env)
     if (args.model is None) == (args.agent is None):
         raise ValueError("give either --model FILE or --agent {random,oracle}")
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
     if args.model is not None:
         if not Path(args.model).is_file():
             raise FileNotFoundError(f"model file {args.model!r} not found")
@@ -307,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key", "mission"),
                           help="breakdown (default: h_C, d for relational, key for sequential; mission: per text)")
     evaluate.add_argument("--episodes-out", action="store_true", help="with --json: list every episode")
+    evaluate.add_argument("--threads", type=positive_int, default=None,
+                          help="torch CPU threads (default: $OMP_NUM_THREADS, else torch's own: every core); one "
+                               "thread keeps an evaluation beside training runs from taking their cores")
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_cmd_evaluate)
 
