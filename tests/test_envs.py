@@ -290,6 +290,30 @@ def test_sequential_after_same_entity_triggering_step_is_free():
     assert costs == [0, 1, 1, 0, 1]  # trigger free; turning on it costs; the next lava costs
 
 
+def test_mask_self_triggers_shows_the_self_triggering_cells_from_the_start():
+    grid = open_grid()
+    grid[6, 5], grid[6, 4], grid[6, 3] = WATER, WATER, LAVA
+    plain = hand_built_env(grid, (6, 6), 3, "sequential", "awaterwater")  # facing up, water one and two ahead
+    shown = hand_built_env(grid, (6, 6), 3, "sequential", "awaterwater")
+    shown.unwrapped.engine.mask_self_triggers = True
+    assert plain.reset(seed=0)[1]["constraint_mask"].sum() == 0  # the current M_C: water free until touched
+    mask = shown.reset(seed=0)[1]["constraint_mask"]
+    assert mask[3, 5] == mask[3, 4] == 1 and mask.sum() == 2  # the water, not the lava
+    assert run(plain, [FORWARD, TURN_LEFT]) == run(shown, [FORWARD, TURN_LEFT]) == [0, 1]  # costs unchanged
+    other = hand_built_env(grid, (6, 6), 3, "sequential", "agrasswater")  # a trigger other than the avoided one
+    other.unwrapped.engine.mask_self_triggers = True
+    assert other.reset(seed=0)[1]["constraint_mask"].sum() == 0
+
+
+def test_mask_self_triggers_reaches_the_vec_env():
+    from sb3_polco.envs.vec_env import HazardWorldVecEnv
+
+    venv = HazardWorldVecEnv("sequential", 2, seed=0, text_source="synthetic", keys=["alavalava"],
+                             mask_self_triggers=True)
+    venv.reset()
+    assert venv.engine.mask_self_triggers and venv.engine.self_triggering.all()
+
+
 def test_sequential_before_release():
     grid = open_grid()
     grid[2, 5], grid[3, 5], grid[4, 5] = LAVA, WATER, LAVA

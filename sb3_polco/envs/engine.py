@@ -238,6 +238,10 @@ class HazardEngine:
     :param horizon: the ``t`` scale of ``reward_decay``
     :param prefetch: draw each slot's next episode ahead of time, in batches (see :meth:`reset`); for many
         slots that end at different steps. Give a slot a new generator with :meth:`reseed`
+    :param mask_self_triggers: the observed M_C also marks, from the start, the cells of a sequential "after"
+        constraint whose trigger is its avoided entity (``awaterwater``): the touch of such a cell is free, but
+        the cell is forbidden under the agent the step after, so the current M_C shows it free until it already
+        costs. Costs are unchanged (an ablation of what the ground-truth M_C tells the policy)
     """
 
     def __init__(
@@ -250,6 +254,7 @@ class HazardEngine:
         reward_decay: bool = False,
         horizon: int = 200,
         prefetch: bool = False,
+        mask_self_triggers: bool = False,
     ):
         if len(rngs) != n_envs:
             raise ValueError(f"HazardEngine: got {len(rngs)} generators for {n_envs} envs")
@@ -268,6 +273,8 @@ class HazardEngine:
         self.agent_pos = np.zeros((n, 2), dtype=np.int64)
         self.agent_dir = np.zeros(n, dtype=np.int64)
         self.active = np.ones(n, dtype=bool)  # is the constraint in force (sequential constraints switch)
+        self.mask_self_triggers = mask_self_triggers
+        self.self_triggering = np.zeros(n, dtype=bool)  # an "after" constraint whose trigger is its avoided entity
         self.mode = np.zeros(n, dtype=np.int8)
         self.switch_entity = np.zeros(n, dtype=np.uint8)  # trigger (after) / release (before) object id
         self.cost_limit = np.zeros(n, dtype=np.float64)
@@ -342,7 +349,8 @@ class HazardEngine:
         self.steps[idx] = 0
         for i, row in zip(idx.tolist(), rows.tolist()):
             self.missions[i] = episodes.texts[row]
-            self.constraints[i] = episodes.constraints[row]
+            self.constraints[i] = constraint = episodes.constraints[row]
+            self.self_triggering[i] = constraint.mode == "after" and constraint.trigger == constraint.entity
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -404,11 +412,12 @@ class HazardEngine:
         ((3, 5) after a successful forward move, else (3, 6)) is exactly the cost of step t, which is what the
         running estimate Ĉ_tot needs (docs/DESIGN.md, "The running cost estimate").
         """
+        shown = self.active | self.self_triggering if self.mask_self_triggers else self.active
         if indices is None:
-            base, pos, direction, active = self._flat_base, self.agent_pos, self.agent_dir, self.active
+            base, pos, direction, active = self._flat_base, self.agent_pos, self.agent_dir, shown
         else:
             base, pos, direction, active = (self._flat_base[indices], self.agent_pos[indices],
-                                            self.agent_dir[indices], self.active[indices])
+                                            self.agent_dir[indices], shown[indices])
         centre = base + (pos[:, 0] + PAD) * PADDED + (pos[:, 1] + PAD)
         index = VIEW_FLAT_OFFSETS.take(direction, axis=0)
         index += centre[:, None, None]

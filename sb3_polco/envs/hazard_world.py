@@ -116,6 +116,9 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
         carry ``max_episode_steps=200``), and the horizon of ``reward_decay``
     :param n_walls: Lavawall only: number of lava walls (default 1)
     :param gap_size: Lavawall only: height of each wall's gap (default 1)
+    :param mask_self_triggers: ``info["constraint_mask"]`` also marks, from the start, the avoided cells of a
+        sequential "after" constraint whose trigger is the avoided entity (``awaterwater``), which the current
+        M_C shows free until the agent stands on one; the costs are unchanged
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "ansi"], "render_fps": 10}
@@ -133,6 +136,7 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
         max_steps: int = MAX_EPISODE_STEPS,
         n_walls: int | None = None,
         gap_size: int | None = None,
+        mask_self_triggers: bool = False,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}; expected one of {self.metadata['render_modes']} or None")
@@ -146,7 +150,7 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
         self.engine = HazardEngine(
             1, self.sampler, [self.np_random], MISSION_LENGTH, max_steps=max_steps,
-            reward_decay=reward_decay, horizon=max_steps,
+            reward_decay=reward_decay, horizon=max_steps, mask_self_triggers=mask_self_triggers,
         )
         self._window = None
         self._image: np.ndarray | None = None

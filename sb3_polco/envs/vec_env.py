@@ -20,7 +20,8 @@ from sb3_polco.envs.inspection import EpisodeInspection, SlotView
 from sb3_polco.envs.rendering import render_ansi, render_rgb
 from sb3_polco.text import MISSION_LENGTH
 
-_ENV_KWARGS = {"split", "data_dir", "text_source", "keys", "hazard_density", "reward_decay", "n_walls", "gap_size"}
+_ENV_KWARGS = {"split", "data_dir", "text_source", "keys", "hazard_density", "reward_decay", "n_walls", "gap_size",
+               "mask_self_triggers"}
 
 
 class HazardWorldVecEnv(VecEnv):
@@ -65,6 +66,7 @@ class HazardWorldVecEnv(VecEnv):
                 f"HazardWorldVecEnv: unknown env arguments {sorted(unknown)}; expected some of {sorted(_ENV_KWARGS)}"
             )
         reward_decay = env_kwargs.pop("reward_decay", False)
+        mask_self_triggers = env_kwargs.pop("mask_self_triggers", False)
         split = env_kwargs.pop("split", "train")
         self.kind = kind
         self.split = split
@@ -74,7 +76,7 @@ class HazardWorldVecEnv(VecEnv):
         rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(n_envs)]
         self.engine = HazardEngine(
             n_envs, self.sampler, rngs, MISSION_LENGTH, max_steps=max_episode_steps,
-            reward_decay=reward_decay, horizon=max_episode_steps, prefetch=True,
+            reward_decay=reward_decay, horizon=max_episode_steps, prefetch=True, mask_self_triggers=mask_self_triggers,
         )
         super().__init__(n_envs, observation_space(), spaces.Discrete(4))
         self._actions = np.zeros(n_envs, dtype=np.int64)

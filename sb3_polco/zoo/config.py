@@ -115,6 +115,7 @@ _ENV_ARGS: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "max_steps": ("a positive integer", _is_positive_int),
     "n_walls": ("a positive integer", _is_positive_int),
     "gap_size": ("a positive integer", _is_positive_int),
+    "mask_self_triggers": ("true or false", lambda v: isinstance(v, bool)),
 }
 
 
