@@ -182,9 +182,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if (args.model is None) == (args.agent is None):
         raise ValueError("give either --model FILE or --agent {random,oracle}")
     if args.threads is not None:
-        import torch
+        from sb3_polco.runtime import configure_torch
 
-        torch.set_num_threads(args.threads)
+        configure_torch(threads=args.threads)
     if args.model is not None:
         if not Path(args.model).is_file():
             raise FileNotFoundError(f"model file {args.model!r} not found")
