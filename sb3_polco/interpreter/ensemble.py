@@ -8,7 +8,10 @@ threshold MSE than its members (docs/INTERPRETER.md, "Ensembles").
 The ensembles keep their members' interface, so a :class:`~sb3_polco.interpreter.model.ConstraintInterpreter`
 with ``InterpreterConfig.members > 1`` is used, saved and loaded like any other: the text vector is the
 concatenation of the members' vectors, M̂_C the mean of their probabilities and ĥ_C the mean of their
-budgets.
+budgets. The pessimistic reading (``ConstraintInterpreter.ensemble_reading = "pessimistic"``) takes instead the
+largest probability and the smallest budget: a cell is as forbidden as its most cautious member reads it, so a
+text that one member reads right and the others misread still warns the agent (docs/DESIGN.md, "The ensemble's
+reading").
 
 Sequential interpreters are ensembled too: their memory is the set of object types stood on this episode, the
 same for every member given the trajectory, so the members share one memory state and differ only in how they
@@ -24,10 +27,20 @@ from torch import nn
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.threshold_module import ThresholdModule
 
+#: how an ensemble combines its members: the mean of their M̂_C and ĥ_C, or the most cautious member's per cell
+#: (the largest M̂_C) and per text (the smallest ĥ_C)
+READINGS = ("mean", "pessimistic")
+
 
 def mean_probability_logits(logits: torch.Tensor) -> torch.Tensor:
     """Logits of the mean of σ(logits) over the first axis, log(mean σ(l)) - log(mean σ(-l)), in log space."""
     return torch.logsumexp(F.logsigmoid(logits), dim=0) - torch.logsumexp(F.logsigmoid(-logits), dim=0)
+
+
+def combine_logits(logits: torch.Tensor, reading: str) -> torch.Tensor:
+    """The members' mask logits (first axis) as one: of the mean probability, or of the largest (σ is monotone,
+    so the largest logit)."""
+    return logits.max(dim=0).values if reading == "pessimistic" else mean_probability_logits(logits)
 
 
 class _MembersText(nn.Module):
@@ -42,6 +55,7 @@ class _MembersText(nn.Module):
             raise ValueError(f"{type(self).__name__}: got {len(members)} member(s); an ensemble needs at least 2")
         self.members = nn.ModuleList(members)
         self._sizes = [member.text_size for member in members]
+        self.reading = "mean"  # one of READINGS; set through ConstraintInterpreter.ensemble_reading
 
     @property
     def text_size(self) -> int:
@@ -57,7 +71,7 @@ class _MembersText(nn.Module):
 
 
 class MaskEnsemble(_MembersText):
-    """Mask modules whose M̂_C probabilities are averaged.
+    """Mask modules whose M̂_C probabilities are averaged (or, read pessimistically, whose largest is taken).
 
     :param members: the members (same kind and sizes)
     """
@@ -67,12 +81,12 @@ class MaskEnsemble(_MembersText):
         return torch.stack([member(types, part) for member, part in zip(self.members, self.member_texts(text))])
 
     def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
-        """(N, 7, 7) logits of the mean probability, log(mean σ(l)) - log(mean σ(-l)), computed in log space."""
-        return mean_probability_logits(self.member_logits(types, text))
+        """(N, 7, 7) logits of the combined probability (:func:`combine_logits`)."""
+        return combine_logits(self.member_logits(types, text), self.reading)
 
 
 class SequentialMaskEnsemble(_MembersText):
-    """Sequential mask modules whose M̂_C probabilities are averaged.
+    """Sequential mask modules whose M̂_C probabilities are averaged (or, read pessimistically, whose largest is taken).
 
     The members share one memory state (the visited types, which do not depend on a member's weights): each
     member is run from it, and member 0's new state is returned (every member's is the same).
@@ -94,13 +108,13 @@ class SequentialMaskEnsemble(_MembersText):
         return torch.stack([logits for logits, _ in outputs]), outputs[0][1]
 
     def forward(self, types, text, hidden=None, episode_starts=None, return_active=False):
-        """Mean-probability masks over a sequence of views (arguments as :meth:`SequentialMaskModule.forward`;
+        """Combined masks (:func:`combine_logits`) over a sequence of views (arguments as :meth:`SequentialMaskModule.forward`;
         ``return_active`` is for pre-training a single member and is refused here)."""
         if return_active:
             raise ValueError("SequentialMaskEnsemble: return_active is a pre-training read-out of one member; "
                              "ensembles are joined after training")
         logits, hidden = self.member_logits(types, text, hidden, episode_starts)
-        return mean_probability_logits(logits), hidden
+        return combine_logits(logits, self.reading), hidden
 
     def trigger_logits(self, text: torch.Tensor) -> torch.Tensor:
         """(B, n_types) logits of the members' mean trigger probability per object type."""
@@ -109,7 +123,7 @@ class SequentialMaskEnsemble(_MembersText):
 
 
 class ThresholdEnsemble(nn.Module):
-    """Threshold modules whose ĥ_C are averaged.
+    """Threshold modules whose ĥ_C are averaged (or, read pessimistically, whose smallest is taken).
 
     :param members: the members
     """
@@ -119,10 +133,12 @@ class ThresholdEnsemble(nn.Module):
         if len(members) < 2:
             raise ValueError(f"ThresholdEnsemble: got {len(members)} member(s); an ensemble needs at least 2")
         self.members = nn.ModuleList(members)
+        self.reading = "mean"  # one of READINGS; set through ConstraintInterpreter.ensemble_reading
 
     def member_thresholds(self, ids: torch.Tensor) -> torch.Tensor:
         """(K, B) ĥ_C of each member."""
         return torch.stack([member(ids) for member in self.members])
 
     def forward(self, ids: torch.Tensor) -> torch.Tensor:
-        return self.member_thresholds(ids).mean(dim=0)
+        budgets = self.member_thresholds(ids)
+        return budgets.min(dim=0).values if self.reading == "pessimistic" else budgets.mean(dim=0)

@@ -26,7 +26,7 @@ from torch import nn
 from sb3_polco.constraints import Kind
 from sb3_polco.envs.constants import EMPTY, VIEW_SIZE
 from sb3_polco.interpreter.cost_estimate import budget_mask, update_cost_total
-from sb3_polco.interpreter.ensemble import MaskEnsemble, SequentialMaskEnsemble, ThresholdEnsemble
+from sb3_polco.interpreter.ensemble import READINGS, MaskEnsemble, SequentialMaskEnsemble, ThresholdEnsemble
 from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
@@ -391,6 +391,24 @@ class ConstraintInterpreter(nn.Module):
         self._word_repair = repair
         self._repair_pending = False
         self._repaired_rows.clear()
+
+    @property
+    def ensemble_reading(self) -> str:
+        """How an ensemble combines its members (:data:`~sb3_polco.interpreter.ensemble.READINGS`): ``"mean"`` (their
+        mean M̂_C and ĥ_C) or ``"pessimistic"`` (the largest M̂_C of each cell, the smallest ĥ_C); a use-time choice,
+        not part of the file. A single model reads ``"mean"``."""
+        return getattr(self.mask_module, "reading", "mean")
+
+    @ensemble_reading.setter
+    def ensemble_reading(self, reading: str) -> None:
+        if reading not in READINGS:
+            raise ValueError(f"ensemble_reading={reading!r}; expected one of {', '.join(READINGS)}")
+        if self.config.members == 1:
+            if reading != "mean":
+                raise ValueError(f"ensemble_reading={reading!r} combines the members of an ensemble; this interpreter "
+                                 "is one model (pre-train one with --members K)")
+            return
+        self.mask_module.reading = self.threshold_module.reading = reading
 
     @property
     def sequential(self) -> bool:

@@ -92,6 +92,11 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
     :param mask_noop_actions: give the actions that cannot change the state (a forward move into a wall or an
         object, a pick-up with nothing in front) probability 0 (:mod:`~sb3_polco.policies.action_mask`; the
         paper's policy: ``False``)
+    :param ensemble_reading: an ensemble interpreter's combination of its members, ``"mean"`` or
+        ``"pessimistic"`` (the largest M̂_C per cell, the smallest ĥ_C;
+        :attr:`~sb3_polco.interpreter.model.ConstraintInterpreter.ensemble_reading`); it sets the hosted
+        interpreter's, which the env wrapper steps, so the masks, Ĉ_tot and the estimated costs PCPO trains on all
+        follow it
     :param kwargs: the usual ``ActorCriticPolicy`` arguments (``net_arch``, ``activation_fn``, ...)
     """
 
@@ -107,6 +112,7 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
         use_threshold_embedding: bool = True,
         extractor_kwargs: dict[str, Any] | None = None,
         mask_noop_actions: bool = True,
+        ensemble_reading: str = "mean",
         **kwargs: Any,
     ):
         # Models saved by older versions record the interpreter's (always true) freezing.
@@ -116,11 +122,17 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
             raise ValueError("PolcoPolicy: ground_truth=True uses the env's M_C and h_C; do not pass an interpreter")
         if not ground_truth and interpreter is None:
             raise ValueError("PolcoPolicy: pass interpreter=<file from `polco pretrain`> or ground_truth=True")
+        if ground_truth and ensemble_reading != "mean":
+            raise ValueError(f"PolcoPolicy: ensemble_reading={ensemble_reading!r} combines an interpreter's members; "
+                             "ground_truth=True has no interpreter")
         module = resolve_interpreter(interpreter)
+        if module is not None:
+            module.ensemble_reading = ensemble_reading
         self.ground_truth, self.mask_noop_actions = ground_truth, mask_noop_actions
         self.polco_options = dict(interpreter=interpreter_spec(module), ground_truth=ground_truth, use_mask=use_mask,
                                   use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
-                                  extractor_kwargs=extractor_kwargs, mask_noop_actions=mask_noop_actions)
+                                  extractor_kwargs=extractor_kwargs, mask_noop_actions=mask_noop_actions,
+                                  ensemble_reading=ensemble_reading)
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
         kwargs.setdefault("share_features_extractor", False)  # see the class docstring
         kwargs["features_extractor_class"] = PolcoFeaturesExtractor

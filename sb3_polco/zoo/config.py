@@ -97,7 +97,7 @@ _CLASS_KWARGS = {"activation_fn": lambda: __import__("torch").nn.Module,
 
 #: ``policy_kwargs`` names of ``PolcoPolicy`` only
 _POLCO_ONLY = ("interpreter", "ground_truth", "use_mask", "use_budget_mask",
-               "use_threshold_embedding")
+               "use_threshold_embedding", "ensemble_reading")
 
 
 def _is_positive_int(value: Any) -> bool:
