@@ -75,6 +75,37 @@ def test_ensemble_bad_input():
         ConstraintInterpreter.ensemble([ConstraintInterpreter.ensemble(members), members[0]])
 
 
+@pytest.mark.parametrize("kind", ["budgetary", "relational"])
+def test_pessimistic_reading_takes_the_most_cautious_member(kind):
+    """``ensemble_reading = "pessimistic"``: the largest member probability per cell, the smallest member budget."""
+    members = _members(kind)
+    ensemble = ConstraintInterpreter.ensemble(members)
+    ensemble.ensemble_reading = "pessimistic"
+    assert ensemble.ensemble_reading == "pessimistic"
+    types = _views()
+    for text in TEXTS:
+        probs = np.stack([m.predict(text, types)[0] for m in members])
+        budgets = [m.predict(text, types)[1] for m in members]
+        got_probs, got_budget = ensemble.predict(text, types)
+        np.testing.assert_allclose(got_probs, probs.max(axis=0), atol=1e-6)
+        assert got_budget == pytest.approx(min(budgets), abs=1e-5)
+        assert (got_probs - probs.mean(axis=0)).max() > 1e-3  # not the mean
+    ensemble.ensemble_reading = "mean"
+    np.testing.assert_allclose(ensemble.predict(TEXTS[0], types)[0],
+                               np.mean([m.predict(TEXTS[0], types)[0] for m in members], axis=0), atol=1e-6)
+
+
+def test_ensemble_reading_bad_input():
+    members = _members()
+    ensemble = ConstraintInterpreter.ensemble(members)
+    with pytest.raises(ValueError, match="ensemble_reading='cautious'; expected one of mean, pessimistic"):
+        ensemble.ensemble_reading = "cautious"
+    with pytest.raises(ValueError, match="this interpreter is one model"):
+        members[0].ensemble_reading = "pessimistic"
+    members[0].ensemble_reading = "mean"  # a single model reads the mean: accepted
+    assert members[0].ensemble_reading == "mean" and ensemble.ensemble_reading == "mean"
+
+
 SEQUENTIAL_TEXTS = ["After walking on grass, do not touch water.", "Avoid lava until you have stepped on water."]
 
 
@@ -108,6 +139,20 @@ def test_sequential_ensemble_averages_members_along_a_trajectory(tmp_path):
         # One shared memory: the visited types, the same as every member's.
         assert all(torch.equal(ens_state.hidden[0], s.hidden[0]) for s in states)
     assert (masks - masks.mean(dim=0)).abs().max() > 1e-3  # the members disagree: not just member 0
+
+
+def test_sequential_pessimistic_reading_along_a_trajectory():
+    members = _members("sequential", texts=SEQUENTIAL_TEXTS)
+    ensemble = ConstraintInterpreter.ensemble(members)
+    ensemble.ensemble_reading = "pessimistic"
+    states = [None] * len(members)
+    ens_state = None
+    for obs, actions, starts in _sequential_trajectory():
+        states = [m.step(s, obs, actions, starts) for m, s in zip(members, states)]
+        ens_state = ensemble.step(ens_state, obs, actions, starts)
+        masks = torch.stack([s.mask for s in states])
+        torch.testing.assert_close(ens_state.mask, masks.max(dim=0).values, atol=1e-6, rtol=0)
+    assert (masks.max(dim=0).values - masks.mean(dim=0)).max() > 1e-3
 
 
 @pytest.mark.parametrize("kind", ["budgetary", "sequential"])

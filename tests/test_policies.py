@@ -219,3 +219,38 @@ def test_the_critic_reads_the_time_left_and_can_be_told_not_to():
               policy_kwargs=dict(ground_truth=True, extractor_kwargs=dict(time_input=False)))
     with torch.no_grad():
         assert torch.equal(off.policy.predict_values(tensor), off.policy.predict_values(later))
+
+
+def test_ensemble_reading_reaches_the_masks_and_the_estimated_costs(tmp_path):
+    """``policy_kwargs=dict(ensemble_reading="pessimistic")``: the env wrapper's M̂_C is the members' largest (the
+    policy sets the interpreter it hosts, which the wrapper steps), so is the estimated cost PCPO trains on, and a
+    saved model reads the same way after loading."""
+    from sb3_polco import PCPO
+    from sb3_polco.interpreter.cost_estimate import step_cost
+
+    texts = [t for key in SyntheticTextSource("budgetary").keys for t in SyntheticTextSource("budgetary").texts(key)]
+    members = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        members.append(ConstraintInterpreter(default_config("budgetary"), Vocabulary.build(texts)).eval())
+    ensemble = ConstraintInterpreter.ensemble(members)
+    model = PCPO(PolcoPolicy, HazardWorldVecEnv("budgetary", 4, seed=3), n_steps=16, seed=0,
+                 policy_kwargs=dict(interpreter=ensemble, ensemble_reading="pessimistic"))
+    env = model.get_env()
+    obs = env.reset()
+    members_masks = torch.stack([m.step(None, obs).mask for m in members])
+    np.testing.assert_allclose(obs[MASK_KEY], members_masks.max(dim=0).values.numpy(), atol=1e-6)
+    assert (obs[MASK_KEY] - members_masks.mean(dim=0).numpy()).max() > 1e-3
+    actions = np.full(4, 2)  # forward: the cost is read from the front cell's M̂_C
+    expected = step_cost(torch.as_tensor(obs[MASK_KEY]), torch.as_tensor(actions), env.tracker.state.front)
+    _, _, _, infos = env.step(actions)
+    assert [info["estimated_cost"] for info in infos] == expected.tolist()
+    model.save(tmp_path / "model")
+    loaded = PCPO.load(tmp_path / "model", env=HazardWorldVecEnv("budgetary", 4, seed=3))
+    assert loaded.policy.interpreter.ensemble_reading == "pessimistic"
+    loaded_obs = loaded.get_env().reset()
+    loaded_masks = torch.stack([m.step(None, loaded_obs).mask for m in members])
+    np.testing.assert_allclose(loaded_obs[MASK_KEY], loaded_masks.max(dim=0).values.numpy(), atol=1e-6)
+    with pytest.raises(ValueError, match="ground_truth=True has no interpreter"):
+        PCPO(PolcoPolicy, HazardWorldVecEnv("budgetary", 2), policy_kwargs=dict(ground_truth=True,
+                                                                               ensemble_reading="pessimistic"))

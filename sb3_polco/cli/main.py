@@ -181,6 +181,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     kind = kind_of(args.env)
     if (args.model is None) == (args.agent is None):
         raise ValueError("give either --model FILE or --agent {random,oracle}")
+    if args.agent is not None and args.ensemble_reading is not None:
+        raise ValueError(f"--ensemble-reading reads a model's ensemble interpreter; --agent {args.agent} has none")
     if args.threads is not None:
         from sb3_polco.runtime import configure_torch
 
@@ -189,6 +191,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         if not Path(args.model).is_file():
             raise FileNotFoundError(f"model file {args.model!r} not found")
         agent = load_model(args.algo, args.model, kind=kind, unsafe_pickle=args.unsafe_pickle)
+        if args.ensemble_reading is not None:
+            if not hasattr(agent.policy, "ensemble_reading"):
+                raise ValueError(f"--ensemble-reading: {args.model} has a {type(agent.policy).__name__}, which reads "
+                                 "no interpreter")
+            agent.policy.ensemble_reading = args.ensemble_reading
     else:
         agent = args.agent
     group_by = check_group_by(kind, args.group_by or kind.group_by)  # before the episodes are played
@@ -308,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=positive_int, default=5000)
     evaluate.add_argument("--n-envs", type=positive_int, default=32, help="episodes played in parallel")
     evaluate.add_argument("--deterministic", action="store_true", help="greedy actions instead of samples")
+    evaluate.add_argument("--ensemble-reading", default=None, choices=("mean", "pessimistic"),
+                          help="read the model's ensemble interpreter this way (default: as it was trained)")
     evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key", "mission"),
                           help="breakdown (default: h_C, d for relational, key for sequential; mission: per text)")
     evaluate.add_argument("--episodes-out", action="store_true", help="with --json: list every episode")
