@@ -89,6 +89,38 @@ def test_evaluate_threads_sets_torch_threads(capsys):
     capsys.readouterr()
 
 
+def test_evaluate_ensemble_reading_plays_the_model_read_that_way(tmp_path, capsys):
+    """`polco evaluate --ensemble-reading pessimistic` on a model trained with the mean plays the episodes of the same
+    weights trained with the pessimistic reading, and back; an agent or a model without an interpreter is refused."""
+    from sb3_polco import PCPO
+    from sb3_polco.envs import HazardWorldVecEnv
+    from sb3_polco.interpreter.model import ConstraintInterpreter, default_config
+    from sb3_polco.text import SyntheticTextSource, Vocabulary
+
+    source = SyntheticTextSource("budgetary")
+    vocabulary = Vocabulary.build([t for key in source.keys for t in source.texts(key)])
+    members = []
+    for seed in range(2):
+        torch.manual_seed(seed)
+        members.append(ConstraintInterpreter(default_config("budgetary"), vocabulary).eval())
+    for reading in ("mean", "pessimistic"):  # the same weights (seed 0), read two ways
+        PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", 2, seed=0), n_steps=8, seed=0,
+             policy_kwargs=dict(interpreter=ConstraintInterpreter.ensemble(members), ensemble_reading=reading),
+             ).save(tmp_path / reading)
+
+    def episodes(name, *extra):
+        assert main(["evaluate", "--model", str(tmp_path / f"{name}.zip"), "--episodes", "8", "--n-envs", "4",
+                     "--text-source", "synthetic", "--json", "--episodes-out", *extra]) == 0
+        return json.loads(capsys.readouterr().out)["episodes"]
+
+    pessimistic = episodes("pessimistic")
+    assert episodes("mean", "--ensemble-reading", "pessimistic") == pessimistic
+    assert episodes("mean") != pessimistic
+    assert episodes("pessimistic", "--ensemble-reading", "mean") == episodes("mean")
+    assert main(["evaluate", "--agent", "oracle", "--ensemble-reading", "mean", "--episodes", "2"]) == 2
+    assert "--agent oracle has none" in capsys.readouterr().err
+
+
 def test_train_end_to_end_tiny(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["train", "--env", "HazardWorld-Budgetary-v0", "--timesteps", "64", "--n-envs", "4",

@@ -192,10 +192,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"model file {args.model!r} not found")
         agent = load_model(args.algo, args.model, kind=kind, unsafe_pickle=args.unsafe_pickle)
         if args.ensemble_reading is not None:
-            if not hasattr(agent.policy, "ensemble_reading"):
-                raise ValueError(f"--ensemble-reading: {args.model} has a {type(agent.policy).__name__}, which reads "
-                                 "no interpreter")
-            agent.policy.ensemble_reading = args.ensemble_reading
+            interpreter = getattr(agent.policy, "interpreter", None)
+            if interpreter is None:
+                what = "the true M_C" if getattr(agent.policy, "ground_truth", False) else type(agent.policy).__name__
+                raise ValueError(f"--ensemble-reading: {args.model} reads no interpreter ({what})")
+            interpreter.ensemble_reading = args.ensemble_reading  # the env wrapper steps this module too
     else:
         agent = args.agent
     group_by = check_group_by(kind, args.group_by or kind.group_by)  # before the episodes are played

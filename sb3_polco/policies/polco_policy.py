@@ -190,22 +190,6 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
         extractor = self.features_extractor if self.share_features_extractor else self.pi_features_extractor
         return extractor.interpreter
 
-    @property
-    def ensemble_reading(self) -> str:
-        """How the hosted ensemble interpreter combines its members (``"mean"`` or ``"pessimistic"``); set it to
-        act with the other reading (a single model and the ground truth read ``"mean"``)."""
-        return "mean" if self.interpreter is None else self.interpreter.ensemble_reading
-
-    @ensemble_reading.setter
-    def ensemble_reading(self, reading: str) -> None:
-        if self.interpreter is None:
-            if reading != "mean":
-                raise ValueError(f"ensemble_reading={reading!r} combines an interpreter's members; this policy reads "
-                                 "the env's true M_C (ground_truth=True)")
-            return
-        self.interpreter.ensemble_reading = reading
-        self.polco_options["ensemble_reading"] = reading
-
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.pop("features_extractor_class")
