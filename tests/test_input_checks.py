@@ -13,7 +13,7 @@ import sb3_polco  # noqa: F401 (registers the envs)
 from sb3_polco.algos.defaults import out_of_range
 from sb3_polco.cli.arguments import MAX_SEED, MAX_TRAIN_SEED
 from sb3_polco.cli.main import _train_settings, build_parser, main
-from sb3_polco.cli.training import TrainSettings, train
+from sb3_polco.cli.training import TrainSettings, _check_buildable, train
 from sb3_polco.constraints import all_keys
 from sb3_polco.envs.vec_env import HazardWorldVecEnv
 from sb3_polco.text.sources import TextDataError, load_constraint_file
@@ -209,6 +209,33 @@ def test_options_an_interpreter_makes_meaningless_are_refused(options, message, 
     err = capsys.readouterr().err
     assert err.startswith("polco train: error: ") and message in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--pretrain-trajectories", "8", "--hyperparams", "policy_kwargs:{ensemble_reading: cautious}"],
+     "policy_kwargs ensemble_reading='cautious'; expected one of mean, pessimistic"),
+    (["--pretrain-trajectories", "8", "--hyperparams", "policy_kwargs:{ensemble_reading: pessimistic}"],
+     "the interpreter pre-trained here is one model (--pretrain-members K)"),
+    (["--ground-truth", "--hyperparams", "policy_kwargs:{ensemble_reading: pessimistic}"],
+     "combines an interpreter's members, and ground_truth uses the env's M_C and h_C"),
+    (["--interpreter", "FILE", "--hyperparams", "policy_kwargs:{ensemble_reading: pessimistic}"],
+     "ensemble_reading='pessimistic' combines the members of an ensemble; this interpreter is one model"),
+])
+def test_an_ensemble_reading_without_an_ensemble_is_refused(options, message, interpreter_file, tmp_path, capsys):
+    out = tmp_path / "run"
+    options = [interpreter_file if option == "FILE" else option for option in options]
+    assert main(["train", *TINY_TRAIN[2:], *options, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("polco train: error: ") and message in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_pessimistic_reading_of_an_ensemble_pre_trained_here_is_built(tmp_path):
+    """The stand-in model built before Stage 1 reads the env's M_C: the reading of the ensemble to come is not its."""
+    settings = TrainSettings(env="HazardWorld-Budgetary-v0", text_source="synthetic", pretrain_members=2,
+                             policy_kwargs={"ensemble_reading": "pessimistic"}, out=str(tmp_path / "run"))
+    settings.check()
+    _check_buildable(settings)
 
 
 def test_interpreter_replaces_the_config_files_stage1_budget(interpreter_file, tmp_path):

@@ -135,6 +135,21 @@ class TrainSettings:
         if self.interpreter is not None:
             self._check_interpreter_file()
 
+    def _check_ensemble_reading(self) -> None:
+        from sb3_polco.interpreter.ensemble import READINGS
+
+        reading = self.policy_kwargs.get("ensemble_reading", "mean")
+        if reading not in READINGS:
+            raise ValueError(f"policy_kwargs ensemble_reading={reading!r}; expected one of {', '.join(READINGS)}")
+        if reading == "mean" or self.policy != "PolcoPolicy":
+            return  # (a CFPolicy's PolcoPolicy-only argument is refused where the policy is built)
+        if self.ground_truth:
+            raise ValueError(f"policy_kwargs ensemble_reading={reading!r} combines an interpreter's members, and "
+                             "ground_truth uses the env's M_C and h_C")
+        if not self.no_pretraining_reason and self.pretrain_members == 1:
+            raise ValueError(f"policy_kwargs ensemble_reading={reading!r} combines an ensemble's members; the "
+                             "interpreter pre-trained here is one model (--pretrain-members K)")
+
     def check(self) -> None:
         """Raise ``ValueError`` naming the first bad setting (before anything runs or is written)."""
         self.kind = kind_of(self.env)
@@ -158,6 +173,7 @@ class TrainSettings:
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name} must be a mapping, got {type(getattr(self, name)).__name__}")
         self._check_algo_kwargs()
+        self._check_ensemble_reading()
         if self.trained_agent is not None:
             if not Path(self.trained_agent).is_file():
                 raise FileNotFoundError(f"trained agent {self.trained_agent!r} not found")
@@ -397,7 +413,9 @@ def _check_buildable(settings: TrainSettings) -> None:
 
     env = HazardWorldVecEnv(settings.kind, settings.n_envs, split="train", data_dir=settings.data_dir,
                             text_source=settings.text_source, **settings.env_kwargs)
-    policy_kwargs = {key: value for key, value in settings.policy_kwargs.items() if key != "interpreter"}
+    # (the interpreter's own arguments are left out: the stand-in reads the env's M_C)
+    policy_kwargs = {key: value for key, value in settings.policy_kwargs.items()
+                     if key not in ("interpreter", "ensemble_reading")}
     _construct(settings, env, {**policy_kwargs, "ground_truth": True}, seed=None, device="cpu")
 
 
