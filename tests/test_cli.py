@@ -119,6 +119,11 @@ def test_evaluate_ensemble_reading_plays_the_model_read_that_way(tmp_path, capsy
     assert episodes("pessimistic", "--ensemble-reading", "mean") == episodes("mean")
     assert main(["evaluate", "--agent", "oracle", "--ensemble-reading", "mean", "--episodes", "2"]) == 2
     assert "--agent oracle has none" in capsys.readouterr().err
+    PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", 2, seed=0), n_steps=8,
+         policy_kwargs=dict(ground_truth=True)).save(tmp_path / "truth")
+    assert main(["evaluate", "--model", str(tmp_path / "truth.zip"), "--ensemble-reading", "mean", "--episodes", "2",
+                 "--text-source", "synthetic"]) == 2
+    assert "reads no interpreter (the true M_C)" in capsys.readouterr().err
 
 
 def test_train_end_to_end_tiny(tmp_path, capsys):
