@@ -289,3 +289,51 @@ def test_a_damaged_interpreter_file_is_named_in_one_line(tiny_model, tmp_path, c
         err = capsys.readouterr().err
         assert err.startswith(f"polco interpreter-join: error: {message}") and err.count("\n") == 1
         assert not out.exists()
+
+
+def test_pretrain_and_eval_follow_the_mask_self_triggers_option(tmp_path, capsys, monkeypatch):
+    """--mask-self-triggers: every Stage-1 rollout is labelled with that mask, the report records it, and
+    interpreter-eval scores against it on request."""
+    import sb3_polco.interpreter.stage1 as stage1
+
+    masks_asked = []
+    real_collect = stage1.collect_rollouts
+
+    def collect(*args, **kwargs):
+        masks_asked.append(kwargs.get("mask_self_triggers", False))
+        return real_collect(*args, **kwargs)
+
+    monkeypatch.setattr(stage1, "collect_rollouts", collect)
+    out = tmp_path / "s.pt"
+    argv = ["pretrain", "--kind", "sequential", "--text-source", "synthetic", "--out", str(out), "--trajectories",
+            "20", "--rollout-length", "10", "--epochs", "1", "--batch-trajectories", "8", "--threads", "1",
+            "--mask-self-triggers", "--json"]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["settings"]["mask_self_triggers"] is True
+    assert masks_asked == [True, True]  # the fitting and the validation rollouts
+
+    evaluate = ["interpreter-eval", "--model", str(out), "--constraints", str(_constraint_file(tmp_path, "sequential")),
+                "--kind", "sequential", "--maps", "90", "--rollout-length", "10", "--threads", "1", "--per-key", "--json"]
+    scores = []
+    for option in ([], ["--mask-self-triggers"]):
+        assert main(evaluate + option) == 0
+        scores.append(json.loads(capsys.readouterr().out))
+    assert [score["mask_self_triggers"] for score in scores] == [False, True]
+    # One model on the same maps: only the labels of the three keys whose trigger is their own entity differ.
+    same = {key for key in scores[0]["per_key"] if scores[0]["per_key"][key] == scores[1]["per_key"][key]}
+    assert set(scores[0]["per_key"]) - same == {"alavalava", "agrassgrass", "awaterwater"}
+
+
+def test_join_refuses_members_of_two_masks(tmp_path, capsys):
+    paths = []
+    for seed, option in ((0, []), (1, ["--mask-self-triggers"])):
+        paths.append(str(tmp_path / f"m{seed}.pt"))
+        assert main(["pretrain", "--kind", "sequential", "--text-source", "synthetic", "--out", paths[-1],
+                     "--trajectories", "20", "--rollout-length", "10", "--epochs", "1", "--batch-trajectories", "8",
+                     "--threads", "1", "--seed", str(seed), "--split-seed", "0", "--json", *option]) == 0
+    capsys.readouterr()
+    out = tmp_path / "joined.pt"
+    assert main(["interpreter-join", "--kind", "sequential", "--text-source", "synthetic", "--out", str(out),
+                 *paths]) == 2
+    assert "mask_self_triggers=True" in capsys.readouterr().err and not out.exists()

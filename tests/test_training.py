@@ -145,3 +145,24 @@ def test_the_largest_seed_trains_and_polco_evaluate_replays_its_evaluation(tmp_p
     assert main(["evaluate", "--model", str(out / "model.zip"), "--seed", str(summary["evaluation"]["seed"]),
                  "--episodes", "2", "--text-source", "synthetic", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["summary"]["overall"] == summary["overall"]
+
+
+def test_stage1_learns_the_mask_the_training_env_shows(tmp_path):
+    """With env_kwargs mask_self_triggers, the run's Stage 1 learns that mask, and an interpreter pre-trained on the
+    other mask is not taken for it."""
+    import dataclasses
+
+    from sb3_polco.cli.training import _stage1_differences, _stage1_settings
+    from sb3_polco.interpreter.io import save_interpreter
+    from sb3_polco.interpreter.stage1 import pretrain_members
+
+    plain = TrainSettings(env="HazardWorld-Sequential-v0", pretrain_trajectories=8, text_source="synthetic")
+    masked = dataclasses.replace(plain, env_kwargs={"mask_self_triggers": True})
+    plain.check()
+    masked.check()
+    assert [_stage1_settings(s).mask_self_triggers for s in (plain, masked)] == [False, True]
+    quick = dataclasses.replace(_stage1_settings(plain), rollout_length=10, epochs=1)
+    model, report = pretrain_members(quick, text_source="synthetic", progress=False)
+    path = save_interpreter(model, tmp_path / "interpreter.pt", info=report)
+    assert _stage1_differences(path, _stage1_settings(plain), plain) == ""
+    assert _stage1_differences(path, _stage1_settings(masked), masked) == "mask_self_triggers False instead of True"

@@ -36,6 +36,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         lr=args.lr,
         active_weight=args.active_weight,
         entity_permutations=args.entity_permutations,
+        mask_self_triggers=args.mask_self_triggers,
         seed=args.seed,
         split_seed=args.split_seed,
         threads=args.threads,
@@ -116,6 +117,7 @@ def cmd_interpreter_eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         per_key=args.per_key,
         progress=bar.update,
+        mask_self_triggers=args.mask_self_triggers,
     )
     bar.close()
     result.update(
@@ -126,6 +128,7 @@ def cmd_interpreter_eval(args: argparse.Namespace) -> int:
             "kind": args.kind,
             "seed": args.seed,
             "rollout_length": args.rollout_length,
+            "mask_self_triggers": args.mask_self_triggers,
         }
     )
     if args.json:
@@ -228,6 +231,11 @@ def register(subparsers) -> None:
         "--members", type=int, default=1,
         help="K > 1: a deep ensemble of K interpreters trained with seeds SEED..SEED+K-1 (sequential: visited memory only)",
     )
+    p.add_argument(
+        "--mask-self-triggers", action="store_true",
+        help="learn the mask of the env option mask_self_triggers: an \"after\" constraint whose trigger is its own "
+             "entity marks its cells from the start (sequential; docs/ENVIRONMENTS.md \"Mask\")",
+    )
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
         "--split-seed", type=seed_int, default=None,
@@ -277,6 +285,9 @@ def register(subparsers) -> None:
     e.add_argument("--seed", type=seed_int, default=0)
     e.add_argument("--threads", type=positive_int, default=None)
     e.add_argument("--per-key", action="store_true", help="also report each constraint key")
+    e.add_argument("--mask-self-triggers", action="store_true",
+                   help="score against the mask of the env option mask_self_triggers (for an interpreter pre-trained "
+                        "with polco pretrain --mask-self-triggers)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_interpreter_eval)
 

@@ -464,8 +464,8 @@ def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
 
 def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     """How the interpreter file ``path`` differs from the Stage 1 this run would do: kind, trajectories, seed, text
-    source, text encoder, members and every other field of the model config, its version included, so that a file
-    made before a default changed is pre-trained again ("" when it matches)."""
+    source, text encoder, members, the mask it learnt and every other field of the model config, its version
+    included, so that a file made before a default changed is pre-trained again ("" when it matches)."""
     from sb3_polco.interpreter.io import payload_members, read_payload, recorded_text_source
     from sb3_polco.text import make_text_source
 
@@ -478,7 +478,8 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
               wanted.trajectories), ("seed", recorded.get("seed"), wanted.seed),
               ("texts", recorded_text_source(info), source),
               ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder),
-              ("members", payload_members(payload), settings.pretrain_members)]
+              ("members", payload_members(payload), settings.pretrain_members),
+              ("mask_self_triggers", recorded.get("mask_self_triggers", False), wanted.mask_self_triggers)]
     recorded_config, wanted_config = payload["config"], wanted.resolved().config.to_dict()
     checks += [(f"config {name}", recorded_config.get(name), wanted_config[name]) for name in wanted_config
                if name not in ("kind", "text_encoder", "members")]
@@ -489,8 +490,10 @@ def _stage1_settings(settings: TrainSettings):
     from sb3_polco.interpreter.model import stage1_config
     from sb3_polco.interpreter.stage1 import PretrainSettings
 
+    # The interpreter learns the M_C the training env shows (its mask_self_triggers option).
     return PretrainSettings(kind=settings.kind, trajectories=settings.pretrain_trajectories, seed=settings.seed,
-                            config=stage1_config(settings.kind, settings.pretrain_text_encoder))
+                            config=stage1_config(settings.kind, settings.pretrain_text_encoder),
+                            mask_self_triggers=settings.env_kwargs.get("mask_self_triggers", False))
 
 
 def _check_cached_interpreter(settings: TrainSettings, overwrite: bool) -> None:

@@ -82,6 +82,7 @@ def evaluate_interpreter(
     seed: int = 0,
     per_key: bool = False,
     progress: Callable[[int], None] | None = None,
+    mask_self_triggers: bool = False,
 ) -> dict:
     """Fig. 4a metrics of a model on ``n_maps`` fresh constraint-map pairs.
 
@@ -93,11 +94,14 @@ def evaluate_interpreter(
     :param seed: seed of maps, texts and actions
     :param per_key: also report each key
     :param progress: called with trajectories finished
+    :param mask_self_triggers: score against the env's ``mask_self_triggers`` mask (what an interpreter pre-trained
+        with it learnt), not the constraint's current state
     :return: see :func:`~sb3_polco.interpreter.metrics.interpreter_metrics`
     """
     rule = isinstance(model, RuleBasedInterpreter)
     if model.kind != kind:
         raise ValueError(f"the model interprets {model.kind} constraints, not {kind}")
-    data = collect_rollouts(kind, source, n_maps, rollout_length, seed=seed, record_states=rule, progress=progress)
+    data = collect_rollouts(kind, source, n_maps, rollout_length, seed=seed, record_states=rule, progress=progress,
+                            mask_self_triggers=mask_self_triggers)
     probs, cost_pred = rule_based_predictions(model, data) if rule else predict_rollouts(model, data)
     return interpreter_metrics(probs, data.masks, data.valid, cost_pred, data.cost_limits, data.keys, per_key)

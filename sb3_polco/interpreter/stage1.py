@@ -70,6 +70,9 @@ class PretrainSettings:
     :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
         relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are;
         ``None``: the kind's, :mod:`.kinds`)
+    :param mask_self_triggers: learn the env's ``mask_self_triggers`` mask (a sequential "after" constraint whose
+        trigger is its own entity marks its cells from the start, :class:`~sb3_polco.envs.HazardWorldEnv`) instead of
+        the constraint's current state
     """
 
     kind: str
@@ -90,6 +93,7 @@ class PretrainSettings:
     config: InterpreterConfig | None = None
     active_weight: float = 1.0
     entity_permutations: bool | None = None
+    mask_self_triggers: bool = False
 
     #: settings older files record that no longer exist, with the value that trained what this code trains
     REMOVED: ClassVar[dict[str, Any]] = {"shuffle_labels": False}
@@ -117,6 +121,8 @@ class PretrainSettings:
             number = not isinstance(value, bool) and isinstance(value, (int, float))
             if not (number and math.isfinite(value) and within(value)):
                 raise ValueError(f"{name(setting)} must be a finite number {expected}, got {value!r}")
+        if not isinstance(self.mask_self_triggers, bool):
+            raise ValueError(f"{name('mask_self_triggers')} must be true or false, got {self.mask_self_triggers!r}")
 
     def to_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "config"}
@@ -394,7 +400,8 @@ def pretrain_members(settings: PretrainSettings, members: int = 1, **kwargs) -> 
 
 
 #: the settings that decide Stage 1's fitting / validation split (with the split seed)
-_SPLIT_SETTINGS = ("kind", "trajectories", "rollout_length", "val_fraction", "val_trajectories", "entity_permutations")
+_SPLIT_SETTINGS = ("kind", "trajectories", "rollout_length", "val_fraction", "val_trajectories", "entity_permutations",
+                   "mask_self_triggers")
 
 
 def join_interpreters(
@@ -442,7 +449,7 @@ def join_interpreters(
             if getattr(other, name) != getattr(first, name):
                 raise ValueError(
                     f"join_interpreters: member {j} was pre-trained with {name}={getattr(other, name)!r}, member 0 "
-                    f"with {getattr(first, name)!r}; members must share one split (polco pretrain --split-seed)"
+                    f"with {getattr(first, name)!r}; members must share one split (polco pretrain --split-seed) and one mask"
                 )
     text_sources = {r.get("text_source") for r in reports}
     source = source or make_text_source(first.kind, "train", data_dir=data_dir, source=text_source)
@@ -497,7 +504,8 @@ def _held_out_validation(model: ConstraintInterpreter, s: PretrainSettings, sour
     _, val_source, _, n_val = text_split(s, source)
     if not n_val:
         return {}
-    val = collect_rollouts(s.kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s))
+    val = collect_rollouts(s.kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s),
+                           mask_self_triggers=s.mask_self_triggers)
     metrics = validation_metrics(model, val)
     return {k: metrics[k] for k in ("acc", "auc", "mse", "bce", "n_maps")}
 
@@ -528,9 +536,11 @@ def _pretrain(s: PretrainSettings, kind, source, data_dir, text_source, progress
     vocabulary = Vocabulary.build(text for key in fit_source.keys for text in fit_source.texts(key))
 
     bar = tqdm(total=s.trajectories, desc=f"rollouts ({kind})", disable=not progress, leave=False)
-    data = collect_rollouts(kind, fit_source, n_fit, s.rollout_length, seed=s.seed, progress=bar.update)
+    data = collect_rollouts(kind, fit_source, n_fit, s.rollout_length, seed=s.seed, progress=bar.update,
+                            mask_self_triggers=s.mask_self_triggers)
     val = (
-        collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s), progress=bar.update)
+        collect_rollouts(kind, val_source, n_val, s.rollout_length, seed=_validation_seed(s), progress=bar.update,
+                         mask_self_triggers=s.mask_self_triggers)
         if n_val
         else None
     )
