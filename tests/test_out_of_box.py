@@ -82,3 +82,25 @@ def test_ground_truth_needs_no_interpreter(small_stage1):
     PCPO("PolcoPolicy", HazardWorldVecEnv("budgetary", n_envs=2, text_source="synthetic"),
          policy_kwargs={"ground_truth": True}, **SMALL)
     assert not small_stage1.exists()
+
+
+def test_the_interpreter_learns_the_mask_the_env_shows(small_stage1):
+    """An env made with mask_self_triggers (a VecEnv of single envs, or the batched one) gets an interpreter
+    pre-trained on that mask, cached apart from the other."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_polco.interpreter.io import load_interpreter, read_payload
+
+    PCPO("PolcoPolicy", HazardWorldVecEnv("sequential", n_envs=2, text_source="synthetic"), **SMALL)
+    singles = DummyVecEnv([lambda: gym.make("HazardWorld-Sequential-v0", text_source="synthetic",
+                                            mask_self_triggers=True)] * 2)
+    PCPO("PolcoPolicy", singles, **SMALL)
+    files = sorted(small_stage1.glob("*.pt"))
+    assert [path.name.rsplit("-", 1)[0] for path in files] == ["sequential-n8-s0", "sequential-n8-s0-st"]
+    assert [read_payload(path)["info"]["settings"]["mask_self_triggers"] for path in files] == [False, True]
+    batched = PCPO("PolcoPolicy", HazardWorldVecEnv("sequential", n_envs=2, text_source="synthetic",
+                                                    mask_self_triggers=True), **SMALL)
+    assert sorted(small_stage1.glob("*.pt")) == files  # the cached file of that mask
+    marked = load_interpreter(files[1]).state_dict()
+    assert all(batched.policy.interpreter.state_dict()[name].equal(tensor) for name, tensor in marked.items())

@@ -320,6 +320,18 @@ def test_the_launcher_pretrains_the_ensemble_the_placeholder_asks_for(tmp_path, 
     assert load_interpreter(resolved).config.members == 2
 
 
+def test_the_launcher_pretrains_on_the_mask_of_the_env_kwargs(tmp_path, monkeypatch):
+    from sb3_polco.interpreter.io import read_payload
+    from sb3_polco.zoo import launcher as zoo
+
+    monkeypatch.setenv("POLCO_CACHE_DIR", str(tmp_path / "cache"))
+    conf = _tiny_config(tmp_path / "pcpo.yml", env_kwargs={"text_source": "synthetic", "mask_self_triggers": True})
+    argv = zoo.prepare_train_args(["--algo", "pcpo", "--env", BUDGETARY, "-conf", str(conf)], log=lambda _: None)
+    resolved = yaml.safe_load(Path(argv[-1]).read_text())[BUDGETARY]["policy_kwargs"]["interpreter"]
+    assert Path(resolved).name.startswith("budgetary-n4-s0-st-")
+    assert read_payload(resolved)["info"]["settings"]["mask_self_triggers"] is True
+
+
 @pytest.fixture(scope="module")
 def zoo_run(tmp_path_factory):
     """One real tiny `python -m sb3_polco.zoo train` in a fresh process (interpreter pre-trained on 4 trajectories)."""

@@ -156,6 +156,12 @@ class HazardWorldEnv(EpisodeInspection, gym.Env):
         self._image: np.ndarray | None = None
         self._mask: np.ndarray | None = None
 
+    @property
+    def mask_self_triggers(self) -> bool:
+        """Whether ``constraint_mask`` marks a self-triggering constraint's cells from the start (read by a policy
+        that pre-trains its own interpreter on the M_C this env shows)."""
+        return self.engine.mask_self_triggers
+
     # -------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

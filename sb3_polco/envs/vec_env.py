@@ -85,6 +85,12 @@ class HazardWorldVecEnv(VecEnv):
         self._info_templates: list[dict[str, Any]] = [{} for _ in range(n_envs)]
         self._needs_reset = True
 
+    @property
+    def mask_self_triggers(self) -> bool:
+        """Whether ``constraint_mask`` marks a self-triggering constraint's cells from the start (read by a policy
+        that pre-trains its own interpreter on the M_C this env shows)."""
+        return self.engine.mask_self_triggers
+
     # ------------------------------------------------------------------ VecEnv API
     def reset(self):
         for i, seed in enumerate(self._seeds):

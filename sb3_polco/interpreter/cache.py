@@ -89,7 +89,7 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "sb3_polco"
 
 
-def _cache_digest(source, text_encoder: str = "default", members: int = 1) -> str:
+def _cache_digest(source, text_encoder: str = "default", members: int = 1, mask_self_triggers: bool = False) -> str:
     """A digest of every text a source serves and of the model to train: the cache key of the interpreter trained on
     them (a new default model, e.g. the relational seen map, never loads a file made for an older one)."""
     from sb3_polco.interpreter.model import default_config
@@ -99,6 +99,8 @@ def _cache_digest(source, text_encoder: str = "default", members: int = 1) -> st
     if text_encoder == "default":  # files cached before the text encoder was a setting keep their name
         del config["text_encoder"], config["text_model"]
     config["members"] = members
+    if mask_self_triggers:  # the other labels; files of the current-state mask keep their name
+        config["mask_self_triggers"] = True
     data = json.dumps({"source": type(source).__name__, "kind": str(source.kind), "texts": texts, "config": config},
                       sort_keys=True)
     return hashlib.sha256(data.encode()).hexdigest()[:12]
@@ -113,10 +115,11 @@ def pretrained_interpreter(
     log: Callable[[str], None] | None = print,
     text_encoder: str = "default",
     members: int = 1,
+    mask_self_triggers: bool = False,
 ) -> Path:
     """A Stage-1 interpreter file for ``kind``, pre-trained (seed 0; an ensemble's members seeds 0 .. K - 1) on the
     train-split texts the env will use, the first time it is asked for, and cached in
-    ``cache_dir()/interpreters/<kind>-n<trajectories>-s0[-<text encoder>][-m<K>]-<digest>.pt``.
+    ``cache_dir()/interpreters/<kind>-n<trajectories>-s0[-<text encoder>][-m<K>][-st]-<digest>.pt``.
 
     The training texts and the kind's default model are part of the name (a digest of them), so crowd-sourced and
     synthetic texts, another data folder, or a model of another version, never share a file. Every seed of a
@@ -130,6 +133,7 @@ def pretrained_interpreter(
     :param log: where to say what happens (``None``: nowhere)
     :param text_encoder: "default", or "minilm" (the pre-trained sentence model; the ``lm`` extra)
     :param members: 1 for one model, K > 1 for a deep ensemble of K
+    :param mask_self_triggers: learn the M_C of the env option ``mask_self_triggers`` (:class:`.PretrainSettings`)
     """
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.model import stage1_config
@@ -140,24 +144,27 @@ def pretrained_interpreter(
     source = make_text_source(kind, "train", data_dir=data_dir, source=text_source)
     encoder = "" if text_encoder == "default" else f"-{text_encoder}"
     ensemble = "" if members == 1 else f"-m{members}"
-    digest = _cache_digest(source, text_encoder, members)
-    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0{encoder}{ensemble}-{digest}.pt"
+    mask = "-st" if mask_self_triggers else ""
+    digest = _cache_digest(source, text_encoder, members, mask_self_triggers)
+    path = cache_dir() / "interpreters" / f"{kind}-n{trajectories}-s0{encoder}{ensemble}{mask}-{digest}.pt"
     if path.is_file():
         log(f"using the cached pre-trained interpreter {path}")
         return path
     what = f"the {kind} interpreter" if members == 1 else f"a {members}-member {kind} ensemble"
     log(f"pre-training {what} on {trajectories} random trajectories (once; cached as {path})")
     settings = PretrainSettings(kind=kind, trajectories=trajectories, seed=0,
-                                config=stage1_config(kind, text_encoder))
+                                config=stage1_config(kind, text_encoder), mask_self_triggers=mask_self_triggers)
     model, report = pretrain_members(settings, members, source=source, progress=progress, log=log)
     save_interpreter(model, path, info=report)
     return path
 
 
 def default_interpreter_for(source, trajectories: int = DEFAULT_TRAJECTORIES, progress: bool = True,
-                            log: Callable[[str], None] = print, text_encoder: str = "default", members: int = 1):
+                            log: Callable[[str], None] = print, text_encoder: str = "default", members: int = 1,
+                            mask_self_triggers: bool = False):
     """The cached pre-trained interpreter (loaded) for the texts of an env's text ``source``: trained on the
-    train split of the same texts (a Lavawall env reads Budgetary texts, so a Budgetary interpreter)."""
+    train split of the same texts (a Lavawall env reads Budgetary texts, so a Budgetary interpreter), on the M_C the
+    env shows (``mask_self_triggers``)."""
     from sb3_polco.interpreter.io import load_interpreter
     from sb3_polco.text import CrowdTextSource
 
@@ -165,5 +172,5 @@ def default_interpreter_for(source, trajectories: int = DEFAULT_TRAJECTORIES, pr
     crowd = isinstance(source, CrowdTextSource)
     path = pretrained_interpreter(kind, trajectories, data_dir=str(source.path.parent) if crowd else None,
                                   text_source="crowd" if crowd else "synthetic", progress=progress, log=log,
-                                  text_encoder=text_encoder, members=members)
+                                  text_encoder=text_encoder, members=members, mask_self_triggers=mask_self_triggers)
     return load_interpreter(path, kind=kind)

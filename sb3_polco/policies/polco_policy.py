@@ -16,7 +16,7 @@ import numpy as np
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_polco.algos.common.env_info import env_text_source
+from sb3_polco.algos.common.env_info import env_attribute, env_text_source
 from sb3_polco.algos.common.policies import CostMultiInputActorCriticPolicy
 from sb3_polco.interpreter import cache
 from sb3_polco.interpreter.io import load_interpreter
@@ -53,14 +53,16 @@ def interpreter_spec(interpreter: ConstraintInterpreter | None) -> dict | None:
 
 def _default_interpreter(model, trajectories: int, text_encoder: str = "default",
                          members: int = 1) -> ConstraintInterpreter | None:
-    """No interpreter given: the cached pre-trained one for the env's texts (Stage 1 on first use, with a progress
-    bar). Without an env that has texts, ``None`` (then PolcoPolicy's own error)."""
+    """No interpreter given: the cached pre-trained one for the env's texts and M_C (its ``mask_self_triggers``;
+    Stage 1 on first use, with a progress bar). Without an env that has texts, ``None`` (then PolcoPolicy's own
+    error)."""
     source = env_text_source(model.env)
     if source is None:
         return None
     log = print if model.verbose >= 1 else (lambda message: None)
     return cache.default_interpreter_for(source, trajectories, progress=True, log=log, text_encoder=text_encoder,
-                                         members=members)
+                                         members=members,
+                                         mask_self_triggers=bool(env_attribute(model.env, "mask_self_triggers")))
 
 
 class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):

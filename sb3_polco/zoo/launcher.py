@@ -245,7 +245,8 @@ def prepare_train_args(argv: list[str], log: Callable[[str], None] = print) -> l
     env_kwargs = known.env_kwargs if known.env_kwargs is not None else checked["env_kwargs"]
     path = pretrained_interpreter(placeholder.kind, placeholder.trajectories or DEFAULT_TRAJECTORIES,
                                   data_dir=env_kwargs.get("data_dir"), text_source=env_kwargs.get("text_source", "auto"),
-                                  log=log, text_encoder=placeholder.text_encoder, members=placeholder.members)
+                                  log=log, text_encoder=placeholder.text_encoder, members=placeholder.members,
+                                  mask_self_triggers=env_kwargs.get("mask_self_triggers", False))
     resolved = _resolved_config(data, name, str(path))
     log(f"{conf} [{name}]: policy_kwargs.interpreter {placeholder} -> {path}; rl-zoo reads {resolved}")
     # argparse keeps the last occurrence: the resolved copy replaces the -conf given.
