@@ -82,6 +82,17 @@ def test_step_api_matches_sequence_forward(kind):
     np.testing.assert_allclose(state.cost_limit.numpy(), cost_pred, atol=1e-6)
 
 
+@pytest.mark.parametrize("mask_self_triggers", [False, True])
+def test_the_recorded_active_flag_is_that_of_the_recorded_mask(mask_self_triggers):
+    """Stage 1 supervises P(active) with the recorded flag: it must be True wherever the recorded M_C marks a cell,
+    also where ``mask_self_triggers`` marks a self-triggering constraint's cells before the touch."""
+    source = DictTextSource("sequential", {"awaterwater": SyntheticTextSource("sequential").texts("awaterwater")[:2]})
+    data = collect_rollouts("sequential", source, 20, 40, seed=0, mask_self_triggers=mask_self_triggers)
+    marked = data.masks.any(axis=(2, 3))
+    assert marked.any() and not (marked & ~data.active).any()
+    assert data.active[:, 0].all() == mask_self_triggers  # "after touching water": in force at once only if marked
+
+
 def _hand_set_memory(trigger_probability):
     """A sequential mask module whose trigger probabilities per own-cell type are ``trigger_probability`` (others
     ~0), whatever the text, with the mode fixed to "after"."""

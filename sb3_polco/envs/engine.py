@@ -403,6 +403,12 @@ class HazardEngine:
         return rewards, costs, terminated, truncated
 
     # ------------------------------------------------------------ observing
+    @property
+    def shown_active(self) -> np.ndarray:
+        """Per slot, whether M_C marks the constraint's cells: its active flag, with ``mask_self_triggers`` also
+        from the start for a self-triggering constraint (the flag Stage 1 supervises P(active) with)."""
+        return self.active | self.self_triggering if self.mask_self_triggers else self.active
+
     def observe(self, indices: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(image, constraint_mask)`` of all slots (or of ``indices``): (n, 7, 7, 3) uint8 MiniGrid
         encoding and (n, 7, 7) uint8 ground-truth M_C.
@@ -412,7 +418,7 @@ class HazardEngine:
         ((3, 5) after a successful forward move, else (3, 6)) is exactly the cost of step t, which is what the
         running estimate Ĉ_tot needs (docs/DESIGN.md, "The running cost estimate").
         """
-        shown = self.active | self.self_triggering if self.mask_self_triggers else self.active
+        shown = self.shown_active
         if indices is None:
             base, pos, direction, active = self._flat_base, self.agent_pos, self.agent_dir, shown
         else:

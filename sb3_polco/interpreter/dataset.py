@@ -38,7 +38,8 @@ class RolloutData:
     :param positions: (N, T, 2) int8 agent positions, if recorded
     :param directions: (N, T) int8 agent directions, if recorded
     :param active: (N, T) bool: the env's "constraint in force" flag at each observation (sequential
-        constraints switch it; the ground-truth mask is all zero where it is False)
+        constraints switch it; the ground-truth mask is all zero where it is False; with ``mask_self_triggers``
+        also True from the start for a self-triggering constraint, as its mask)
     """
 
     types: np.ndarray
@@ -127,7 +128,7 @@ def collect_rollouts(
             image, mask = engine.observe()
             view = with_own_cell(image[..., 0], own).numpy()
             types[rows, t], masks[rows, t] = view[:b], mask[:b]
-            active[rows, t] = engine.active[:b]
+            active[rows, t] = engine.shown_active[:b]  # the flag of the mask recorded beside it
             if record_states:
                 positions[rows, t], directions[rows, t] = engine.agent_pos[:b], engine.agent_dir[:b]
             if t == steps - 1:
