@@ -1,6 +1,7 @@
 """``training.train`` continuing a saved model (``polco train --trained-agent``), and refusing bad settings before it
 writes anything, on tiny budgets."""
 
+import json
 import shutil
 
 import pytest
@@ -40,6 +41,17 @@ def test_continuing_adds_steps_and_keeps_the_model_settings(first_leg, tmp_path)
     assert any(not torch.equal(before[k], after[k]) for k in before)  # it trained
     assert all(torch.equal(after[k], again[k]) for k in after)  # deterministic for the seed
     assert runs[0]["overall"] == runs[1]["overall"]
+
+
+def test_a_continuations_run_json_records_what_it_keeps_from_the_model(first_leg, tmp_path):
+    model_path, _ = first_leg
+    train(TrainSettings(trained_agent=str(model_path), out=str(tmp_path / "run"), **TINY), progress=False)
+    recorded = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert recorded["algo_kwargs"] == {} and recorded["policy_kwargs"] == {}  # the settings gave none
+    kept = recorded["trained_agent_model"]
+    assert kept["algorithm"]["algorithm"] == "PCPO" and kept["algorithm"]["n_steps"] == 32
+    assert kept["policy"]["ground_truth"] is True and kept["policy"]["ensemble_reading"] == "mean"
+    assert "trained_agent_model" not in json.loads((model_path.parent / "run.json").read_text())
 
 
 def test_continuation_seed_depends_on_seed_and_steps():

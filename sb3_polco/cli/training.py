@@ -6,7 +6,7 @@ Everything a run writes goes to one folder::
     OUT/model.zip        the trained model (interpreter inside; loads without the .pt)
     OUT/tb/              TensorBoard logs (rollout/ep_cost_mean, rollout/ep_cost_violation, train/pcpo_nu, ...)
     OUT/eval.json        J_R, Δ_C, Δ_RC on the test split, with the oracle ceiling
-    OUT/run.json         the settings of the run
+    OUT/run.json         the settings of the run (a continuation's also what it keeps from its model)
 
 All arguments are checked and the model is built before anything is written, files are written atomically, and an
 existing ``model.zip`` is never overwritten (pass ``overwrite=True`` to start over).
@@ -290,7 +290,12 @@ def train(settings: TrainSettings, overwrite: bool = False, progress: bool = Tru
         _check_buildable(settings)  # before Stage 1, which takes minutes and writes OUT/interpreter.pt
         torch.manual_seed(settings.seed)  # Stage 1 starts from the generator it had before the stand-in was built
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / "run.json", {**asdict(settings), "provenance": provenance()})
+    record = {**asdict(settings), "provenance": provenance()}
+    if settings.trained_agent is not None:
+        # The continuation's settings leave these empty (the model fixes them); without them run.json would not say
+        # which hyperparameters or policy arguments (an ensemble's reading, ablation switches) the run trained with.
+        record["trained_agent_model"] = kept_from_model(model)
+    _write_json(out / "run.json", record)
     timings: dict[str, float] = {}
 
     remove_checkpoint(out)  # a fresh run: a checkpoint left by an earlier one does not belong to it
@@ -437,6 +442,14 @@ def continuation_seed(seed: int, num_timesteps: int) -> int:
     import numpy as np
 
     return int(np.random.SeedSequence([seed, num_timesteps]).generate_state(1)[0])
+
+
+def kept_from_model(model) -> dict[str, Any]:
+    """What a continuation keeps from its model instead of taking it from the settings: the algorithm's
+    hyperparameters and the policy's arguments, as the TensorBoard text summary shows them (no weights)."""
+    from sb3_polco.algos.common.hparams import algorithm_hyperparameters, policy_summary
+
+    return {"algorithm": algorithm_hyperparameters(model), "policy": policy_summary(model)}
 
 
 def _load_trained_agent(settings: TrainSettings, unsafe_pickle: bool = False):
