@@ -12,7 +12,8 @@ from sb3_polco.envs import HazardWorldVecEnv
 from sb3_polco.envs.constants import BALL, EMPTY, FORWARD, KEY, LAVA, PICKUP, WALL, WATER
 from sb3_polco.interpreter.own_cell import WALKABLE_TABLE
 from sb3_polco.policies import ConstraintFusionPolicy, PolcoPolicy
-from sb3_polco.policies.action_mask import allowed_actions
+from sb3_polco.policies.action_mask import allowed_actions, within_budget_actions
+from sb3_polco.policies.polco_vec_env import COST_LIMIT_KEY, COST_TOTAL_KEY, MASK_KEY
 
 TINY = dict(n_steps=16, batch_size=64, n_critic_updates=1, seed=0)
 
@@ -134,3 +135,74 @@ def test_the_mask_is_the_default_and_older_models_load_as_they_were_trained(tmp_
         assert (older.policy.get_distribution(tensor).distribution.probs > 0).all()
     older.save(tmp_path / "older-again.zip")  # saved again, it keeps acting unmasked
     assert PCPO.load(tmp_path / "older-again.zip").policy.mask_noop_actions is False
+
+
+def shield_views(own=0.0, front=(EMPTY, 0.0), ahead=(EMPTY, 0.0), sides=(EMPTY, 0.0), beside=(EMPTY, 0.0)):
+    """One view and mask: the own cell (3, 6), the front cell (3, 5), (3, 4) ahead of it, (2, 5) and (4, 5) beside
+    it, (2, 6) and (4, 6) beside the agent, each a (type, M̂_C) pair."""
+    images = torch.full((1, 7, 7, 3), EMPTY, dtype=torch.uint8)
+    mask = torch.zeros(1, 7, 7)
+    mask[0, 3, 6] = own
+    for (x, y), (kind, value) in {(3, 5): front, (3, 4): ahead, (2, 5): sides, (4, 5): sides, (2, 6): beside,
+                                  (4, 6): beside}.items():
+        images[0, x, y, 0], mask[0, x, y] = kind, value
+    return mask, images
+
+
+def within(views, total, limit):
+    return within_budget_actions(*views, torch.tensor([float(total)]), torch.tensor([float(limit)]))[0].tolist()
+
+
+def test_the_shield_rules_out_what_would_cost_beyond_the_budget():
+    #                                                                   left   right  forward pickup
+    lava_ahead = shield_views(front=(LAVA, 1.0))
+    assert within(lava_ahead, 0, 0) == [True, True, False, True]  # budget spent: not onto the lava
+    assert within(lava_ahead, 2, 3) == [True, True, True, True]  # one violation left, and (3, 4) leads off it
+    assert within(lava_ahead, 0, 0.4) == [True, True, False, True]  # ĥ_C is rounded: a budget of 0
+    assert within(lava_ahead, 0, 0.6) == [True, True, True, True]
+    on_lava = shield_views(own=1.0)
+    assert within(on_lava, 1, 1) == [False, False, True, False]  # only the free move off it
+    assert within(on_lava, 0, 1) == [True, True, True, True]  # a turn costs one, and (2, 6) / (4, 6) lead off
+    # Onto lava with walls ahead and beside it: leaving takes two turns on it, so the step needs three violations.
+    walled = shield_views(front=(LAVA, 1.0), ahead=(WALL, 0.0), sides=(WALL, 0.0))
+    assert within(walled, 0, 2)[FORWARD] is False and within(walled, 0, 3)[FORWARD] is True
+    # On lava facing lava, with water (free) beside: a turn costs one and the next move is free.
+    boxed = shield_views(own=1.0, front=(LAVA, 1.0), ahead=(LAVA, 1.0), beside=(WATER, 0.0))
+    # A turn: one violation; forward onto the lava and a pick-up in place: one and one more turn on lava after it.
+    assert within(boxed, 2, 3) == [True, True, False, False]
+    assert within(boxed, 3, 3) == [False, False, False, False]  # every action costs: what the policy gets is below
+
+
+@pytest.mark.parametrize("kind, env_kwargs", [("budgetary", {}), ("relational", {}),
+                                              ("sequential", {"mask_self_triggers": True})])
+def test_with_the_true_mask_the_shield_keeps_every_episode_within_its_budget(kind, env_kwargs):
+    from sb3_polco.evaluation import evaluate_vec
+
+    def episodes(shield):
+        torch.manual_seed(0)
+        m = PCPO("PolcoPolicy", HazardWorldVecEnv(kind, 4, seed=0, **env_kwargs), **TINY,
+                 policy_kwargs=dict(ground_truth=True, mask_costly_actions=shield))
+        return evaluate_vec(m, kind, 16, seed=0, n_envs=8, with_oracle=False, **env_kwargs)
+
+    assert any(e.cost > e.cost_limit for e in episodes(False))  # the untrained policy overspends
+    shielded = episodes(True)
+    assert all(e.cost <= e.cost_limit for e in shielded) and sum(e.reward for e in shielded) > 0
+
+
+def test_where_every_action_costs_the_shield_leaves_the_other_mask():
+    m = model(kind="budgetary")
+    mask, images = shield_views(own=1.0, front=(WALL, 0.0), beside=(WALL, 0.0))
+    obs = {"image": images, MASK_KEY: mask, COST_TOTAL_KEY: torch.tensor([[1.0]]), COST_LIMIT_KEY: torch.tensor([[1.0]])}
+    assert m.policy.action_mask(obs).tolist() == allowed_actions(images).tolist()  # on lava against walls: turns
+    m.policy.mask_costly_actions = True
+    assert m.policy.action_mask(obs).tolist() == allowed_actions(images).tolist()
+    obs["image"], obs[MASK_KEY] = shield_views(own=1.0)[1], shield_views(own=1.0)[0]  # a free cell ahead
+    assert m.policy.action_mask(obs).tolist() == [[False, False, True, False]]
+
+
+def test_the_shield_is_saved_with_the_policy(tmp_path):
+    m = PCPO("PolcoPolicy", HazardWorldVecEnv("relational", 4, seed=0), **TINY,
+             policy_kwargs=dict(ground_truth=True, mask_costly_actions=True))
+    m.save(tmp_path / "shielded.zip")
+    assert PCPO.load(tmp_path / "shielded.zip").policy.mask_costly_actions is True
+    assert model(kind="relational").policy.mask_costly_actions is False  # off by default

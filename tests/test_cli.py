@@ -126,6 +126,33 @@ def test_evaluate_ensemble_reading_plays_the_model_read_that_way(tmp_path, capsy
     assert "reads no interpreter (the true M_C)" in capsys.readouterr().err
 
 
+def test_evaluate_mask_costly_actions_plays_the_model_shielded(tmp_path, capsys):
+    """`polco evaluate --mask-costly-actions` plays the episodes of the same weights trained with the shield; with the
+    true M_C no episode overspends; an agent and a CFPolicy model are refused."""
+    from sb3_polco import PCPO
+    from sb3_polco.envs import HazardWorldVecEnv
+
+    for shield in (False, True):  # the same weights, built with and without the shield
+        PCPO("PolcoPolicy", HazardWorldVecEnv("relational", 2, seed=0), n_steps=8, seed=0,
+             policy_kwargs=dict(ground_truth=True, mask_costly_actions=shield)).save(tmp_path / f"shield-{shield}")
+
+    def episodes(name, *extra):
+        assert main(["evaluate", "--env", "HazardWorld-Relational-v0", "--model", str(tmp_path / f"{name}.zip"),
+                     "--episodes", "8", "--n-envs", "4", "--text-source", "synthetic", "--json", "--episodes-out",
+                     *extra]) == 0
+        return json.loads(capsys.readouterr().out)["episodes"]
+
+    shielded = episodes("shield-True")
+    assert episodes("shield-False", "--mask-costly-actions") == shielded != episodes("shield-False")
+    assert all(e["cost"] == 0 for e in shielded)
+    assert main(["evaluate", "--agent", "oracle", "--mask-costly-actions", "--episodes", "2"]) == 2
+    assert "--agent oracle is none" in capsys.readouterr().err
+    PCPO("CFPolicy", HazardWorldVecEnv("relational", 2, seed=0), n_steps=8).save(tmp_path / "cf")
+    assert main(["evaluate", "--env", "HazardWorld-Relational-v0", "--model", str(tmp_path / "cf.zip"),
+                 "--mask-costly-actions", "--episodes", "2", "--text-source", "synthetic"]) == 2
+    assert "holds a ConstraintFusionPolicy, which reads no M̂_C" in capsys.readouterr().err
+
+
 def test_train_end_to_end_tiny(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["train", "--env", "HazardWorld-Budgetary-v0", "--timesteps", "64", "--n-envs", "4",

@@ -183,6 +183,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise ValueError("give either --model FILE or --agent {random,oracle}")
     if args.agent is not None and args.ensemble_reading is not None:
         raise ValueError(f"--ensemble-reading reads a model's ensemble interpreter; --agent {args.agent} has none")
+    if args.agent is not None and args.mask_costly_actions:
+        raise ValueError(f"--mask-costly-actions shields a PolcoPolicy model; --agent {args.agent} is none")
     if args.threads is not None:
         from sb3_polco.runtime import configure_torch
 
@@ -197,6 +199,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 what = "the true M_C" if getattr(agent.policy, "ground_truth", False) else type(agent.policy).__name__
                 raise ValueError(f"--ensemble-reading: {args.model} reads no interpreter ({what})")
             interpreter.ensemble_reading = args.ensemble_reading  # the env wrapper steps this module too
+        if args.mask_costly_actions:
+            if not hasattr(agent.policy, "mask_costly_actions"):
+                raise ValueError(f"--mask-costly-actions: {args.model} holds a {type(agent.policy).__name__}, which "
+                                 "reads no M̂_C; the shield is PolcoPolicy's")
+            agent.policy.mask_costly_actions = True
     else:
         agent = args.agent
     group_by = check_group_by(kind, args.group_by or kind.group_by)  # before the episodes are played
@@ -318,6 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--deterministic", action="store_true", help="greedy actions instead of samples")
     evaluate.add_argument("--ensemble-reading", default=None, choices=("mean", "pessimistic"),
                           help="read the model's ensemble interpreter this way (default: as it was trained)")
+    evaluate.add_argument("--mask-costly-actions", action="store_true",
+                          help="play with the shield: no action M̂_C reads as costly once ĥ_C is spent "
+                               "(PolcoPolicy; default: as it was trained)")
     evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key", "mission"),
                           help="breakdown (default: h_C, d for relational, key for sequential; mission: per text)")
     evaluate.add_argument("--episodes-out", action="store_true", help="with --json: list every episode")

@@ -13,6 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -21,9 +22,9 @@ from sb3_polco.algos.common.policies import CostMultiInputActorCriticPolicy
 from sb3_polco.interpreter import cache
 from sb3_polco.interpreter.io import load_interpreter
 from sb3_polco.interpreter.model import ConstraintInterpreter, InterpreterConfig
-from sb3_polco.policies.action_mask import NoOpMaskMixin
+from sb3_polco.policies.action_mask import NoOpMaskMixin, within_budget_actions
 from sb3_polco.policies.extractors import ConstraintFusionExtractor, PolcoFeaturesExtractor
-from sb3_polco.policies.polco_vec_env import MASK_KEY, InterpreterTracker, wrap_for_polco
+from sb3_polco.policies.polco_vec_env import COST_LIMIT_KEY, COST_TOTAL_KEY, MASK_KEY, InterpreterTracker, wrap_for_polco
 from sb3_polco.text import Vocabulary
 
 InterpreterLike = str | os.PathLike | ConstraintInterpreter | dict | None
@@ -94,6 +95,10 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
     :param mask_noop_actions: give the actions that cannot change the state (a forward move into a wall or an
         object, a pick-up with nothing in front) probability 0 (:mod:`~sb3_polco.policies.action_mask`; the
         paper's policy: ``False``)
+    :param mask_costly_actions: the shield: give probability 0 to the actions whose step M̂_C reads as costly
+        where the budget ĥ_C is spent (:func:`~sb3_polco.policies.action_mask.within_budget_actions`; where every
+        action costs, none is ruled out). Read from the observation like the no-op mask, so rollouts and updates
+        mask alike; ``polco evaluate --mask-costly-actions`` plays a policy trained without it so
     :param ensemble_reading: an ensemble interpreter's combination of its members, ``"mean"`` or
         ``"pessimistic"`` (the largest M̂_C per cell, the smallest ĥ_C;
         :attr:`~sb3_polco.interpreter.model.ConstraintInterpreter.ensemble_reading`); it sets the hosted
@@ -114,6 +119,7 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
         use_threshold_embedding: bool = True,
         extractor_kwargs: dict[str, Any] | None = None,
         mask_noop_actions: bool = True,
+        mask_costly_actions: bool = False,
         ensemble_reading: str = "mean",
         **kwargs: Any,
     ):
@@ -131,10 +137,11 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
         if module is not None:
             module.ensemble_reading = ensemble_reading
         self.ground_truth, self.mask_noop_actions = ground_truth, mask_noop_actions
+        self.mask_costly_actions = mask_costly_actions
         self.polco_options = dict(interpreter=interpreter_spec(module), ground_truth=ground_truth, use_mask=use_mask,
                                   use_budget_mask=use_budget_mask, use_threshold_embedding=use_threshold_embedding,
                                   extractor_kwargs=extractor_kwargs, mask_noop_actions=mask_noop_actions,
-                                  ensemble_reading=ensemble_reading)
+                                  mask_costly_actions=mask_costly_actions, ensemble_reading=ensemble_reading)
         kwargs.setdefault("net_arch", dict(pi=[64], vf=[64]))
         kwargs.setdefault("share_features_extractor", False)  # see the class docstring
         kwargs["features_extractor_class"] = PolcoFeaturesExtractor
@@ -197,6 +204,17 @@ class PolcoPolicy(NoOpMaskMixin, CostMultiInputActorCriticPolicy):
         data.pop("features_extractor_class")
         data.pop("features_extractor_kwargs")
         return {**data, **self.polco_options}
+
+    def action_mask(self, obs) -> th.Tensor | None:
+        allowed = super().action_mask(obs)
+        if not self.mask_costly_actions:
+            return allowed
+        within = within_budget_actions(obs[MASK_KEY], obs["image"], obs[COST_TOTAL_KEY][:, 0],
+                                       obs[COST_LIMIT_KEY][:, 0], self.action_space.n)
+        shielded = within if allowed is None else within & allowed
+        # Where every action the other mask leaves costs, the cost cannot be avoided: rule none of them out.
+        return th.where(shielded.any(dim=1, keepdim=True), shielded,
+                        th.ones_like(shielded) if allowed is None else allowed)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """SB3's ``predict``. Observations from :class:`PolcoVecEnv` are used as they are; plain Hazard World
