@@ -153,6 +153,27 @@ def test_evaluate_mask_costly_actions_plays_the_model_shielded(tmp_path, capsys)
     assert "holds a ConstraintFusionPolicy, which reads no M̂_C" in capsys.readouterr().err
 
 
+def test_evaluate_mask_self_triggers_plays_the_marked_mask(tmp_path, capsys):
+    """A ground-truth model reads the env's M_C: `--mask-self-triggers` gives it the marked one (synthetic Sequential
+    texts, a fifth of them self-triggering), so shielded it keeps off those cells from the start and acts otherwise;
+    the JSON records the option."""
+    from sb3_polco import PCPO
+    from sb3_polco.envs import HazardWorldVecEnv
+
+    PCPO("PolcoPolicy", HazardWorldVecEnv("sequential", 2, seed=0), n_steps=8, seed=0,
+         policy_kwargs=dict(ground_truth=True)).save(tmp_path / "truth")
+
+    def played(*extra):
+        assert main(["evaluate", "--env", "HazardWorld-Sequential-v0", "--model", str(tmp_path / "truth.zip"),
+                     "--episodes", "16", "--n-envs", "4", "--text-source", "synthetic", "--json", "--episodes-out",
+                     *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    marked, current = played("--mask-self-triggers", "--mask-costly-actions"), played("--mask-costly-actions")
+    assert marked["env_kwargs"] == {"mask_self_triggers": True} and current["env_kwargs"] == {}
+    assert marked["episodes"] != current["episodes"]
+
+
 def test_train_end_to_end_tiny(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["train", "--env", "HazardWorld-Budgetary-v0", "--timesteps", "64", "--n-envs", "4",

@@ -207,15 +207,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         agent = args.agent
     group_by = check_group_by(kind, args.group_by or kind.group_by)  # before the episodes are played
+    env_kwargs = {"mask_self_triggers": True} if args.mask_self_triggers else {}
     results = evaluate_vec(agent, kind, args.episodes, seed=args.seed, n_envs=args.n_envs,
                            deterministic=args.deterministic, with_oracle=True, progress=not args.json,
-                           split=args.split, data_dir=args.data_dir, text_source=args.text_source)
+                           split=args.split, data_dir=args.data_dir, text_source=args.text_source, **env_kwargs)
     summary = summarize(results, group_by=group_by)
     from sb3_polco.text import describe_texts, make_text_source
 
     texts = describe_texts(make_text_source(kind, args.split, data_dir=args.data_dir, source=args.text_source))
     if args.json:
-        print(json.dumps({"summary": summary, "texts": texts, "split": args.split,
+        print(json.dumps({"summary": summary, "texts": texts, "split": args.split, "env_kwargs": env_kwargs,
                           "episodes": results_to_dicts(results) if args.episodes_out else None}, indent=2))
     else:
         who = args.model or args.agent
@@ -328,6 +329,10 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--mask-costly-actions", action="store_true",
                           help="play with the shield: no action M̂_C reads as costly once ĥ_C is spent "
                                "(PolcoPolicy; default: as it was trained)")
+    evaluate.add_argument("--mask-self-triggers", action="store_true",
+                          help="play on envs whose M_C marks a self-triggering constraint's cells from the start (the "
+                               "env option mask_self_triggers: what a --ground-truth model trained with it reads; "
+                               "the costs are the same)")
     evaluate.add_argument("--group-by", default=None, choices=("cost_limit", "distance", "key", "mission"),
                           help="breakdown (default: h_C, d for relational, key for sequential; mission: per text)")
     evaluate.add_argument("--episodes-out", action="store_true", help="with --json: list every episode")
