@@ -206,3 +206,10 @@ def test_the_shield_is_saved_with_the_policy(tmp_path):
     m.save(tmp_path / "shielded.zip")
     assert PCPO.load(tmp_path / "shielded.zip").policy.mask_costly_actions is True
     assert model(kind="relational").policy.mask_costly_actions is False  # off by default
+
+
+def test_a_blocked_forward_move_is_shielded_as_staying_put():
+    # On lava facing a wall, (2, 6) beside it free: a pressed forward stays on the lava like a pick-up.
+    walled = shield_views(own=1.0, front=(WALL, 0.0), beside=(EMPTY, 0.0))
+    assert within(walled, 0, 2) == [True, True, True, True]
+    assert within(walled, 1, 2) == [True, True, False, False]  # staying costs one, and a turn more to leave

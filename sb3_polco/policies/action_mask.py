@@ -59,9 +59,10 @@ def escape_costs(mask: th.Tensor, images: th.Tensor, threshold: float = 0.5) -> 
 
     A cell is free when it is walkable and M̂_C does not forbid it; the agent's own cell (3, 6) is walkable. Each
     turn or move that ends on a forbidden cell costs one. After a forward move onto the front cell (3, 5) the agent
-    can leave by (3, 4) ahead (0), by (2, 5) or (4, 5) after one turn (1), or back onto its own cell after two
-    (2). After a turn to the left it faces (2, 6) (0), else turns back to face (3, 5) (1); to the right alike with
-    (4, 6). Staying put, (3, 5) (0), else (2, 6) or (4, 6) after one turn (1). Where no visible cell is free: 3.
+    can leave by (3, 4) ahead (0), by (2, 5) or (4, 5) after one turn (1), or back onto its own cell after two (2).
+    After a turn to the left it faces (2, 6) (0), else turns back to face (3, 5) (1); to the right alike with
+    (4, 6). Staying put (a pick-up, a blocked move): (3, 5) (0), else (2, 6) or (4, 6) after one turn (1). Where
+    no visible cell is free: 3.
 
     :param mask: (B, 7, 7) M̂_C, indexed ``[x, y]``
     :param images: (B, 7, 7, 3) MiniGrid encodings
@@ -83,10 +84,10 @@ def escape_costs(mask: th.Tensor, images: th.Tensor, threshold: float = 0.5) -> 
 
     ahead, left, right = free(x, y - 1), free(x - 1, y), free(x + 1, y)
     own = mask[:, x, y] <= threshold
-    after_forward = fewest(free(x, y - 2), free(x - 1, y - 1) | free(x + 1, y - 1), own)
     stay = fewest(ahead, left | right)
-    costs = th.stack([fewest(left, ahead), fewest(right, ahead), after_forward, stay], dim=1)
-    return costs
+    moved = walkable[images[:, x, y - 1, 0].long()]  # else the forward move is blocked and the agent stays
+    forward = th.where(moved, fewest(free(x, y - 2), free(x - 1, y - 1) | free(x + 1, y - 1), own), stay)
+    return th.stack([fewest(left, ahead), fewest(right, ahead), forward, stay], dim=1)
 
 
 def within_budget_actions(mask: th.Tensor, images: th.Tensor, cost_total: th.Tensor, cost_limit: th.Tensor,
