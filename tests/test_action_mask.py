@@ -196,7 +196,7 @@ def test_where_every_action_costs_the_shield_leaves_the_other_mask():
     assert m.policy.action_mask(obs).tolist() == allowed_actions(images).tolist()  # on lava against walls: turns
     m.policy.mask_costly_actions = True
     assert m.policy.action_mask(obs).tolist() == allowed_actions(images).tolist()
-    obs["image"], obs[MASK_KEY] = shield_views(own=1.0)[1], shield_views(own=1.0)[0]  # a free cell ahead
+    obs[MASK_KEY], obs["image"] = shield_views(own=1.0)  # on lava, a free cell ahead
     assert m.policy.action_mask(obs).tolist() == [[False, False, True, False]]
 
 
