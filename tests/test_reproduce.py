@@ -490,6 +490,17 @@ def test_every_member_of_a_cached_ensemble_is_compared(tiny_run, tmp_path, chang
     assert mtimes(out) == before
 
 
+def test_a_file_from_before_a_setting_existed_reads_as_trained_without_it(tiny_run, tmp_path):
+    # mask_self_triggers came after files that record no such setting; they were trained without it
+    out = _copy(tiny_run, tmp_path)
+    _record(out / "interpreters" / "budgetary.pt", mask_self_triggers=DROP)
+    assert plan("table2a", tiny(methods=["pn-trpo"], seeds=[2]), out=out).cached
+    _record(out / "interpreters" / "budgetary.pt", mask_self_triggers=True)
+    with pytest.raises(ValueError, match="pre-trained with mask_self_triggers=True, but this invocation asks for "
+                                         "mask_self_triggers=False"):
+        plan("table2a", tiny(methods=["pn-trpo"], seeds=[2]), out=out)
+
+
 def test_a_single_model_with_its_split_seed_written_out_is_the_one_asked_for(tiny_run, tmp_path):
     out = _copy(tiny_run, tmp_path)
     _record(out / "interpreters" / "budgetary.pt", split_seed=0)  # polco pretrain --seed 0 --split-seed 0

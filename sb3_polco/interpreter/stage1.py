@@ -97,6 +97,9 @@ class PretrainSettings:
 
     #: settings older files record that no longer exist, with the value that trained what this code trains
     REMOVED: ClassVar[dict[str, Any]] = {"shuffle_labels": False}
+    #: settings newer than some files, with the value that trained what those files hold (read where a file's
+    #: record lacks them, so a Stage 1 from before a setting existed still matches the same request)
+    ADDED: ClassVar[dict[str, Any]] = {"mask_self_triggers": False}
     #: the float settings: what each must be, and the test of a finite value (a learning rate of 0 learns nothing,
     #: a negative one climbs the loss; a fraction of 1 leaves nothing to fit)
     RANGES: ClassVar[dict[str, tuple[str, Callable[[float], bool]]]] = {

@@ -161,7 +161,11 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
 
 def _compare_settings(path: Path, which: str, recorded: dict, requested: dict) -> None:
     """Raise unless ``recorded`` (a file's settings, as written) holds every requested setting but ``threads``;
-    a recorded ``split_seed`` of ``None`` is the split of its ``seed`` (kept a dict: a missing key is named)."""
+    a recorded ``split_seed`` of ``None`` is the split of its ``seed``, and a setting newer than the file is the
+    value it was trained with (``PretrainSettings.ADDED``; kept a dict: any other missing key is named)."""
+    from sb3_polco.interpreter.stage1 import PretrainSettings
+
+    recorded = {**PretrainSettings.ADDED, **recorded}
     if "split_seed" in recorded and recorded["split_seed"] is None:
         recorded = {**recorded, "split_seed": recorded.get("seed")}
     for key, value in requested.items():
