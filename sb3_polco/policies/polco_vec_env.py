@@ -13,7 +13,8 @@ key                    shape        meaning
 ``polco_cost_limit``   (1,)         ĥ_C of this episode's text (h_C in GT mode)
 ``polco_cost_total``   (1,)         Ĉ_tot: estimated violations so far (true count in GT mode)
 ``polco_own_cell``     (1,)         the remembered object type of the agent's own cell
-``polco_memory``       (2*m,)       sequential interpreters: LSTM state (h, c) before this view
+``polco_memory``       (2*m,)       sequential interpreters: the types stood on before this
+                                    view, in an LSTM-shaped (h, c)
 ``polco_time_left``    (1,)         steps left in the episode / the horizon (1 at the start, 0 at
                                     the time limit): the constraint is on the cost of one
                                     time-limited episode, so the cost-to-go depends on it
