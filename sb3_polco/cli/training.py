@@ -480,11 +480,12 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
     source, text encoder, members, the mask it learnt and every other field of the model config, its version
     included, so that a file made before a default changed is pre-trained again ("" when it matches)."""
     from sb3_polco.interpreter.io import payload_members, read_payload, recorded_text_source
+    from sb3_polco.interpreter.stage1 import PretrainSettings
     from sb3_polco.text import make_text_source
 
     payload = read_payload(path)
     info = payload.get("info", {})
-    recorded = info.get("settings", {})
+    recorded = PretrainSettings.recorded(info.get("settings", {}))
     source = type(make_text_source(settings.kind, "train", data_dir=settings.data_dir,
                                    source=settings.text_source)).__name__
     checks = [("kind", payload["kind"], wanted.kind), ("trajectories", recorded.get("trajectories"),
@@ -492,7 +493,7 @@ def _stage1_differences(path: Path, wanted, settings: TrainSettings) -> str:
               ("texts", recorded_text_source(info), source),
               ("text encoder", payload["config"].get("text_encoder", "default"), settings.pretrain_text_encoder),
               ("members", payload_members(payload), settings.pretrain_members),
-              ("mask_self_triggers", recorded.get("mask_self_triggers", False), wanted.mask_self_triggers)]
+              ("mask_self_triggers", recorded["mask_self_triggers"], wanted.mask_self_triggers)]
     recorded_config, wanted_config = payload["config"], wanted.resolved().config.to_dict()
     checks += [(f"config {name}", recorded_config.get(name), wanted_config[name]) for name in wanted_config
                if name not in ("kind", "text_encoder", "members")]

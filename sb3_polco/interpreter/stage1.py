@@ -127,6 +127,12 @@ class PretrainSettings:
         if not isinstance(self.mask_self_triggers, bool):
             raise ValueError(f"{name('mask_self_triggers')} must be true or false, got {self.mask_self_triggers!r}")
 
+    @classmethod
+    def recorded(cls, settings: dict) -> dict:
+        """A file's recorded settings (``to_dict`` as it was written then) with every setting newer than the file
+        filled in as :attr:`ADDED` says it was trained."""
+        return {**cls.ADDED, **settings}
+
     def to_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "config"}
         out["config"] = None if self.config is None else self.config.to_dict()

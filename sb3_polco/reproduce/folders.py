@@ -165,7 +165,7 @@ def _compare_settings(path: Path, which: str, recorded: dict, requested: dict) -
     value it was trained with (``PretrainSettings.ADDED``; kept a dict: any other missing key is named)."""
     from sb3_polco.interpreter.stage1 import PretrainSettings
 
-    recorded = {**PretrainSettings.ADDED, **recorded}
+    recorded = PretrainSettings.recorded(recorded)
     if "split_seed" in recorded and recorded["split_seed"] is None:
         recorded = {**recorded, "split_seed": recorded.get("seed")}
     for key, value in requested.items():
