@@ -1,10 +1,12 @@
 """Where the time of one POLCO update goes, and what the chunked whole-batch passes save.
 
-Builds the model ``polco train`` builds (Budgetary, PolcoPolicy + PCPO, torch set up as ``polco train`` does),
-takes one warm-up update, then times ``--updates`` updates and prints the mean seconds per update of the rollout,
-the policy step and the critic fit (the last two run side by side), and the time of one forward + backward pass of
-the actor's log-probabilities over the whole 10,000-state batch at once against the same pass in chunks of
-``POLICY_CHUNK_SIZE`` states.
+Builds the model ``polco train`` builds (Budgetary, PolcoPolicy + PCPO, torch set up as ``polco train`` does), takes
+one warm-up update, then times ``--updates`` updates and prints the mean seconds per update of the rollout, the policy
+step and the critic fit (the last two run side by side), and the time of one forward + backward pass of the actor's
+log-probabilities over the whole batch (5,000 states on Budgetary) at once against the same pass in chunks of
+``POLICY_CHUNK_SIZE`` states, and the time of one conjugate-gradient solve's worth of Fisher-vector products
+(``cg_max_steps``) in the closed form PCPO uses and by TRPO's double backward pass, each with its set-up (best of 3),
+over the update's Fisher states (every ``fisher_sub_sampling_factor``-th) and over the whole batch.
 
 Usage::
 
@@ -17,6 +19,7 @@ import argparse
 import os
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 
@@ -48,6 +51,31 @@ def _pass_seconds(model, observations, actions, chunk: int, repeats: int = 3) ->
     return best
 
 
+def _fisher_seconds(model, observations, closed_form: bool, repeats: int = 3) -> float:
+    """Best of ``repeats``: build the Fisher-vector product over ``observations`` and apply it ``cg_max_steps`` times."""
+    import torch as th
+
+    from sb3_polco.algos.common.fisher import categorical_fisher_product
+
+    trainable = [param for param in model.policy.parameters() if param.requires_grad]
+    log_prob = model.policy.get_distribution(observations).distribution.logits.sum()
+    grads = th.autograd.grad(log_prob, trainable, allow_unused=True)
+    actor_params = [param for param, grad in zip(trainable, grads, strict=True) if grad is not None]
+    vector = th.randn(sum(param.numel() for param in actor_params), generator=th.Generator().manual_seed(0))
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        if closed_form:
+            product = categorical_fisher_product(model.policy, actor_params, observations, model.cg_damping)
+        else:
+            grad_kl = model._kl_gradient(actor_params, observations)
+            product = partial(model.hessian_vector_product, actor_params, grad_kl)
+        for _ in range(model.cg_max_steps):
+            product(vector)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--interpreter", required=True, help="a budgetary interpreter from `polco pretrain`")
@@ -58,7 +86,7 @@ def main() -> None:
     from sb3_polco.runtime import configure_torch
 
     threads = configure_torch()
-    from sb3_polco.algos.common.surrogates import POLICY_CHUNK_SIZE
+    from sb3_polco.algos.common.surrogates import POLICY_CHUNK_SIZE, every_kth
     from sb3_polco.cli.training import TrainSettings, build_model
     from sb3_polco.envs.vec_env import HazardWorldVecEnv
 
@@ -78,6 +106,11 @@ def main() -> None:
         actions = data.actions.long().flatten()
         whole = _pass_seconds(model, data.observations, actions, len(actions))
         chunked = _pass_seconds(model, data.observations, actions, POLICY_CHUNK_SIZE)
+        fisher = {}
+        for k in (model.fisher_sub_sampling_factor, 1):  # the update's Fisher states, then the whole batch
+            states = every_kth(data.observations, k)
+            fisher[len(actions[::k])] = (_fisher_seconds(model, states, closed_form=True),
+                                         _fisher_seconds(model, states, closed_form=False))
 
     print(f"{threads} intra-op thread(s), {batch} steps per update, mean of {args.updates} updates (seconds):")
     print(f"  rollout {seconds['collect_rollouts'] / args.updates:.2f} | train() {seconds['train'] / args.updates:.2f}"
@@ -85,6 +118,9 @@ def main() -> None:
           f"{seconds['_train_critics'] / args.updates:.2f}")
     print(f"actor forward + backward over {len(actions)} states: one pass {whole:.3f} s, chunks of "
           f"{POLICY_CHUNK_SIZE} {chunked:.3f} s ({whole / chunked:.2f}x)")
+    for states, (closed, double) in fisher.items():
+        print(f"{model.cg_max_steps} Fisher-vector products over {states} states: closed form {closed:.3f} s, "
+              f"double backward {double:.3f} s ({double / closed:.2f}x)")
 
 
 if __name__ == "__main__":

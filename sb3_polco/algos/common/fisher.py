@@ -9,7 +9,7 @@ closed form. With ``ℓ(θ) = log π_θ(·|s)`` the vector of log-probabilities 
 so ``H v`` is one forward-mode product ``J v`` (dual numbers, ``torch.autograd.forward_ad``) and one reverse-mode
 product ``Jᵀ u`` (a backward pass through a graph built once per update and reused by every conjugate-gradient
 iteration). No second-order graph is built. The result equals the double-backward product up to float rounding
-(``tests/test_fisher.py``) and takes about half the time on the POLCO network.
+(``tests/test_fisher.py``); on the POLCO network it is 1.03-1.16x faster (``benchmarks/bench_update.py``).
 """
 
 from __future__ import annotations
