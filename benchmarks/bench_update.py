@@ -4,8 +4,8 @@ Builds the model ``polco train`` builds (Budgetary, PolcoPolicy + PCPO, torch se
 one warm-up update, then times ``--updates`` updates and prints the mean seconds per update of the rollout, the policy
 step and the critic fit (the last two run side by side), and the time of one forward + backward pass of the actor's
 log-probabilities over the whole batch (5,000 states on Budgetary) at once against the same pass in chunks of
-``POLICY_CHUNK_SIZE`` states, and the time of one conjugate-gradient solve's worth of Fisher-vector products
-(``cg_max_steps``) in the closed form PCPO uses and by TRPO's double backward pass, each with its set-up (best of 3),
+``POLICY_CHUNK_SIZE`` states, and the time of ``cg_max_steps`` Fisher-vector products (a conjugate-gradient solve
+makes one more) in the closed form PCPO uses and by TRPO's double backward pass, each with its set-up (best of 3),
 over the update's Fisher states (every ``fisher_sub_sampling_factor``-th) and over the whole batch.
 
 Usage::

@@ -4,7 +4,8 @@
 costly arm (expected episode cost 9.2, so b ≈ +6.2), PCPO with the KL projection and δ = 0.01. For each recovery rule
 (``None`` is the paper's: the step's KL is whatever the projection asks for) and rollout size, every update prints
 the policy's expected episode cost (its probability of the costly arm summed over the 10 steps: exact, no sampling
-noise), the KL the projection asked for (``train/pcpo_kl_bound``) and the KL of the accepted step (``train/kl``)
+noise), the KL bound of the step (``train/pcpo_kl_bound``: the projection's, after the recovery limit if one is set)
+and the KL of the accepted step (``train/kl``)
 (docs/PCPO.md, "Why the recovery limit").
 
     python experiments/recovery_limit.py
@@ -62,7 +63,7 @@ def main() -> None:
         value = None if factor == "none" else float(factor)
         rows = run(value, args.steps, args.updates, args.seed)
         print(f"recovery_kl_factor={value}, {N_ENVS} envs x {args.steps} steps per update, seed {args.seed}")
-        print("  update  expected episode cost  KL asked  KL taken")
+        print("  update  expected episode cost  KL bound  KL taken")
         for k, (cost, bound, kl) in enumerate(rows):
             print(f"  {k:6d}  {cost:21.2f}  {bound:8.3f}  {kl:8.3f}")
 
