@@ -130,8 +130,12 @@ class PretrainSettings:
     @classmethod
     def recorded(cls, settings: dict) -> dict:
         """A file's recorded settings (``to_dict`` as it was written then) with every setting newer than the file
-        filled in as :attr:`ADDED` says it was trained."""
-        return {**cls.ADDED, **settings}
+        filled in as :attr:`ADDED` says it was trained, and a ``split_seed`` of ``None`` read as the split it gave
+        (that of ``seed``, as :attr:`effective_split_seed`)."""
+        recorded = {**cls.ADDED, **settings}
+        if "split_seed" in recorded and recorded["split_seed"] is None:
+            recorded["split_seed"] = recorded.get("seed")
+        return recorded
 
     def to_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "config"}

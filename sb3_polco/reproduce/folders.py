@@ -160,14 +160,12 @@ def check_interpreter(out: Path, pretraining: Pretraining) -> None:
 
 
 def _compare_settings(path: Path, which: str, recorded: dict, requested: dict) -> None:
-    """Raise unless ``recorded`` (a file's settings, as written) holds every requested setting but ``threads``;
-    a recorded ``split_seed`` of ``None`` is the split of its ``seed``, and a setting newer than the file is the
-    value it was trained with (``PretrainSettings.ADDED``; kept a dict: any other missing key is named)."""
+    """Raise unless ``recorded`` (a file's settings, as written) holds every requested setting but ``threads``,
+    read through ``PretrainSettings.recorded`` (a ``split_seed`` of ``None`` is the split of its ``seed``, a setting
+    newer than the file the value it was trained with; any other missing key is named)."""
     from sb3_polco.interpreter.stage1 import PretrainSettings
 
     recorded = PretrainSettings.recorded(recorded)
-    if "split_seed" in recorded and recorded["split_seed"] is None:
-        recorded = {**recorded, "split_seed": recorded.get("seed")}
     for key, value in requested.items():
         if key == "threads":
             continue
