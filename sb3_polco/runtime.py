@@ -1,4 +1,5 @@
-"""How torch runs on the CPU: thread count and OpenMP wait policy, chosen by the project rather than left to the user.
+"""How torch runs on the CPU: thread count and OpenMP wait policy, chosen by the project rather than left to the user;
+and which CPU that is, for the records of runs (:func:`cpu_description`).
 
 Measured on the standard 2-core machine (docs/BENCHMARKS.md, "Threads"): with OpenMP's default *active* wait,
 a thread that reaches a barrier spins on its core for a while, so when another process holds one of the cores every
@@ -23,6 +24,35 @@ def prepare_openmp() -> bool:
         return os.environ.get("OMP_WAIT_POLICY", "").upper() == WAIT_POLICY
     os.environ.setdefault("OMP_WAIT_POLICY", WAIT_POLICY)
     return True
+
+
+def cpu_description(cpuinfo: str | None = None) -> str:
+    """The CPU as ``/proc/cpuinfo`` names it, with its family and model: two VMs that both say "AMD EPYC" can hold
+    CPUs of different generations, which train at about twice the speed of each other (docs/BENCHMARKS.md), so a
+    timing needs the family beside the name. Elsewhere (no ``/proc/cpuinfo``): ``platform.processor()``, else the
+    architecture.
+
+    :param cpuinfo: the text of ``/proc/cpuinfo`` (``None``: read it)
+    """
+    import platform
+
+    if cpuinfo is None:
+        try:
+            with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as file:
+                cpuinfo = file.read()
+        except OSError:
+            cpuinfo = ""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        if not line.strip():
+            if fields:
+                break  # the first processor's block is enough: a VM's cores are alike
+            continue
+        key, _, value = line.partition(":")
+        fields[key.strip()] = value.strip()
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    detail = [f"{label} {fields[key]}" for key, label in (("cpu family", "family"), ("model", "model")) if key in fields]
+    return f"{name} ({', '.join(detail)})" if detail else name
 
 
 def available_cores() -> int:

@@ -18,6 +18,7 @@ from sb3_polco.reproduce.commands import main
 from sb3_polco.reproduce.jobs import expand
 from sb3_polco.reproduce.runner import plan
 from sb3_polco.reproduce.transport import pack, unpack
+from sb3_polco.runtime import cpu_description
 
 needs_lm = pytest.mark.skipif(installed_version() is None, reason=f"{PACKAGE} not installed (the lm extra)")
 
@@ -228,6 +229,7 @@ def test_a_tiny_run_writes_the_results_files(tiny_run):
     assert on_disk["interpreters"]["budgetary"]["settings"]["trajectories"] == 4
 
     markdown = (out / "table2a" / "results.md").read_text()
+    assert f"Machine: {cpu_description()}, " in markdown  # the CPU's family tells two "AMD EPYC" VMs apart
     header = next(line for line in markdown.splitlines() if line.startswith("| method"))
     assert header.startswith("| method | seeds | J_R ↑ | Δ_C ↓ | Δ_RC ↑ | J_R ↑ h_C=")
     assert header.endswith("| env steps per run | wall time per run |")

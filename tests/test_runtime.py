@@ -1,6 +1,7 @@
 """The project's torch set-up: OpenMP wait policy, thread counts, device checks."""
 
 import os
+import platform
 import subprocess
 import sys
 
@@ -25,6 +26,15 @@ def test_importing_sb3_polco_makes_openmp_wait_passively_unless_told_otherwise()
     # Too late once torch runs: the policy is left alone, and prepare_openmp says it does not apply.
     assert _python("import torch, os; from sb3_polco.runtime import prepare_openmp; "
                    "print(prepare_openmp(), os.environ.get('OMP_WAIT_POLICY'))") == "False None"
+
+
+def test_cpu_description_names_the_first_processor_with_its_family_and_model():
+    cpuinfo = ("processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 26\nmodel\t\t: 2\nmodel name\t: AMD EPYC\n\n"
+               "processor\t: 1\ncpu family\t: 25\nmodel\t\t: 1\nmodel name\t: another CPU\n")
+    assert runtime.cpu_description(cpuinfo) == "AMD EPYC (family 26, model 2)"
+    # No /proc/cpuinfo (not Linux): what platform says, never an empty string.
+    assert runtime.cpu_description("") == (platform.processor() or platform.machine())
+    assert runtime.cpu_description()
 
 
 def test_default_threads_split_the_cores_between_runs_and_update_threads(monkeypatch):

@@ -24,6 +24,7 @@ from sb3_polco.cli.main import _train_settings as train_settings
 from sb3_polco.cli.main import build_parser, main
 from sb3_polco.cli.training import TrainSettings
 from sb3_polco.envs.registration import ENV_IDS, kind_of
+from sb3_polco.runtime import cpu_description
 from sb3_polco.zoo.config import (
     FILE_ALGOS,
     LinearSchedule,
@@ -115,8 +116,9 @@ def test_train_config_tiny_run_writes_the_run_folder(tmp_path, capsys):
     run = json.loads((out / "run.json").read_text())
     assert (run["env"], run["algo"], run["policy"], run["n_envs"], run["pretrain_trajectories"]) == (
         BUDGETARY, "pcpo", "PolcoPolicy", 4, 4)
-    # What ran: package versions and the commit of this checkout.
+    # What ran: package versions, the CPU and the commit of this checkout.
     assert run["provenance"]["versions"]["torch"] and run["provenance"]["versions"]["stable_baselines3"]
+    assert run["provenance"]["cpu"] == cpu_description()
     commit = run["provenance"]["git_commit"]
     assert commit is None or (len(commit) == 40 and int(commit, 16) >= 0)
     # --hyperparams over the file, the file over training.py's defaults.

@@ -222,7 +222,8 @@ def load_model(algo: str, path, kind: str | None = None, device: str = "cpu", un
 
 
 def provenance() -> dict[str, Any]:
-    """What ran: the package versions and, for a git checkout, its commit (and whether it had local changes)."""
+    """What ran: the package versions, the CPU (name, family, model) and, for a git checkout, its commit (and
+    whether it had local changes)."""
     import platform
     import subprocess
     from importlib.metadata import PackageNotFoundError, version
@@ -242,7 +243,9 @@ def provenance() -> dict[str, Any]:
                                     capture_output=True, text=True, timeout=10, check=True).stdout.strip())
     except (OSError, subprocess.SubprocessError):
         pass  # not a checkout (an installed wheel), or no git
-    return {"versions": versions, "git_commit": commit, "git_dirty": dirty}
+    from sb3_polco.runtime import cpu_description
+
+    return {"versions": versions, "cpu": cpu_description(), "git_commit": commit, "git_dirty": dirty}
 
 
 def _write_json(path: Path, data: dict) -> None:

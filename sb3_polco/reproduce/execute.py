@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from sb3_polco.reproduce.jobs import Job, Pretraining, interpreter_path
+from sb3_polco.runtime import cpu_description
 from sb3_polco.utils import atomic_write_bytes
 
 EVAL_FILE = "eval.json"
@@ -29,10 +30,10 @@ JOB_FILE = "job.json"
 
 
 def machine_info() -> dict:
-    """Where this process runs (hostname, OS, processor, cores)."""
+    """Where this process runs (hostname, OS, processor, the CPU by name, family and model, cores)."""
     return {"host": platform.node(), "platform": platform.platform(),
-            "processor": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
-            "python": platform.python_version()}
+            "processor": platform.processor() or platform.machine(), "cpu": cpu_description(),
+            "cpu_count": os.cpu_count(), "python": platform.python_version()}
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -155,7 +155,8 @@ def format_markdown(table: Table, results: dict) -> str:
         text.append(f"Stage 1 ({kind}): {info['path']}, {info['settings'].get('trajectories')} trajectories"
                     f"{encoder}, pre-trained in {_duration(info.get('total_time_s'))}{val}.")
     text += [
-        f"Machine: {driver['platform']}, {driver['processor']}, {driver['cpu_count']} CPUs (os.cpu_count()) on "
+        f"Machine: {driver.get('cpu') or driver['processor']}, {driver['platform']}, {driver['cpu_count']} CPUs "
+        f"(os.cpu_count()) on "
         f"{driver['host']}; backend: {results['backend']}; jobs ran on: {', '.join(hosts) or '—'}.",
         f"This invocation: {counts}; wall time {_duration(results['wall_s'])}.",
     ]
