@@ -2,9 +2,10 @@
 defaults, alone and beside a busy process, with MiniGrid's single-env steps/s from the same run as the yardstick.
 
 Each measurement runs in a fresh process that sets up torch exactly as ``polco train`` does
-(:func:`sb3_polco.runtime.configure_torch`), builds the model ``polco train`` would build (Budgetary, crowd texts
-when a data folder is given, the interpreter on), takes one warm-up update, then times ``--updates`` updates of
-``learn`` (rollouts and ``train()``, one default batch each: 5,000 steps for PCPO on Budgetary, 10,000 for TRPO).
+(:func:`sb3_polco.runtime.configure_torch`), builds the model ``polco train`` would build (``--env``, Budgetary
+unless given; crowd texts when a data folder is given, the interpreter on), takes one warm-up update, then times
+``--updates`` updates of ``learn`` (rollouts and ``train()``, one default batch each: 5,000 steps for PCPO on
+Budgetary, 10,000 for TRPO and for the other kinds).
 "busy" starts a second process that keeps one core busy (a pure-Python loop) for the whole measurement, as another
 job on a shared 2-core machine would. Rows are
 interleaved over ``--repeats`` rounds and the best round of each row is reported (a slow spell of the machine
@@ -14,6 +15,8 @@ Usage::
 
     python benchmarks/bench_train.py --data-dir ../shared/hazardworld          # table
     python benchmarks/bench_train.py --data-dir ../shared/hazardworld --json   # one JSON object
+    python benchmarks/bench_train.py --data-dir ../shared/hazardworld --env HazardWorld-Relational-v0 \
+        --interpreter relational.pt --methods POLCO                           # another kind, its interpreter
 
 POLCO needs a pre-trained interpreter: ``--interpreter FILE``, else a small one (same architecture, so the same
 speed) is pre-trained into a temporary folder first.
@@ -51,7 +54,7 @@ def worker(args: argparse.Namespace) -> None:
 
     algo, policy = METHODS[args.worker]
     with tempfile.TemporaryDirectory() as out:
-        kwargs = dict(algo=algo, policy=policy, data_dir=args.data_dir, out=out, seed=0,
+        kwargs = dict(algo=algo, policy=policy, env=args.env, data_dir=args.data_dir, out=out, seed=0,
                       interpreter=args.interpreter if policy == "PolcoPolicy" else None)
         if "device" in training.TrainSettings.__dataclass_fields__:
             kwargs["device"] = args.device
@@ -78,7 +81,7 @@ def _measure(method: str, busy: bool, args: argparse.Namespace, interpreter: str
              updates: int | None = None) -> dict:
     """Steps/s of one worker process; ``code``: run another checkout's ``sb3_polco`` (its folder)."""
     command = [sys.executable, __file__, "--worker", method, "--updates", str(updates or args.updates),
-               "--interpreter", interpreter, "--device", args.device]
+               "--interpreter", interpreter, "--device", args.device, "--env", args.env]
     if args.data_dir:
         command += ["--data-dir", os.path.abspath(args.data_dir)]
     env = dict(ORIGINAL_ENVIRON)
@@ -103,12 +106,14 @@ def _minigrid_steps_per_s(n_steps: int = 20_000) -> float:
     return _time_single(gym.make("MiniGrid-LavaCrossingS9N1-v0"), n_steps, seed=0)
 
 
-def _small_interpreter(folder: str, data_dir: str | None) -> str:
+def _small_interpreter(folder: str, data_dir: str | None, env_id: str) -> str:
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
 
     path = os.path.join(folder, "interpreter.pt")
-    model, report = pretrain(PretrainSettings(kind="budgetary", trajectories=100, seed=0), data_dir=data_dir,
+    from sb3_polco.envs.registration import kind_of
+
+    model, report = pretrain(PretrainSettings(kind=kind_of(env_id), trajectories=100, seed=0), data_dir=data_dir,
                              progress=False, log=lambda *_: None)
     save_interpreter(model, path, info=report)
     return path
@@ -117,7 +122,8 @@ def _small_interpreter(folder: str, data_dir: str | None) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data-dir", default=os.environ.get("POLCO_DATA_DIR"))
-    parser.add_argument("--interpreter", help="a budgetary interpreter file (default: pre-train a small one)")
+    parser.add_argument("--env", default="HazardWorld-Budgetary-v0", help="the Hazard World id to train on")
+    parser.add_argument("--interpreter", help="an interpreter file of the env's kind (default: pre-train a small one)")
     parser.add_argument("--methods", nargs="+", choices=sorted(METHODS), default=list(METHODS))
     parser.add_argument("--updates", type=int, default=3, help="timed updates per measurement (one default batch each)")
     parser.add_argument("--repeats", type=int, default=2, help="interleaved rounds; the best round of each row counts")
@@ -134,7 +140,7 @@ def main() -> None:
         return
 
     with tempfile.TemporaryDirectory() as folder:
-        interpreter = args.interpreter or _small_interpreter(folder, args.data_dir)
+        interpreter = args.interpreter or _small_interpreter(folder, args.data_dir, args.env)
         conditions = [False] if args.no_busy else [False, True]
         best: dict[tuple[str, bool], float] = {}
         minigrid = 0.0

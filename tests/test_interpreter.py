@@ -396,3 +396,23 @@ def test_one_mask_call_shape_for_every_kind(kind):
         if memory is None:
             one, _ = model.mask_logits(types[1:2, 1:2], text[1:2])
             torch.testing.assert_close(one[0, 0], logits[1, 1])
+
+
+def test_the_neighbourhood_max_is_torchs_max_pool_to_the_bit():
+    """The relational convolutions' 3x3 neighbourhood maximum runs in the channels-last layout for speed; on NCHW
+    feature maps with many ties (cells of one type share their features) its values and gradients are those of
+    ``F.max_pool2d`` on the NCHW tensor itself, and it hands back an NCHW tensor."""
+    from sb3_polco.interpreter.mask_module import _TextConvStack
+
+    torch.manual_seed(0)
+    x = torch.randint(-2, 3, (6, 5, 13, 13)).float() + 0.5 * torch.rand(6, 5, 13, 13).round()
+    ours, reference = x.clone().requires_grad_(), x.clone().requires_grad_()
+    pooled = _TextConvStack.neighbourhood_max(ours)
+    expected = torch.nn.functional.max_pool2d(reference, 3, stride=1, padding=1)
+    assert torch.equal(pooled, expected)
+    assert pooled.is_contiguous()
+    upstream = torch.randn_like(expected)
+    pooled.backward(upstream)
+    expected.backward(upstream)
+    assert torch.equal(ours.grad, reference.grad)
+    assert not torch.equal(ours.grad, torch.zeros_like(x))

@@ -58,9 +58,19 @@ class _TextConvStack(nn.Module):
             in_channels = out
         self.out_channels = in_channels + (0 if channels else text_dim)
 
+    @staticmethod
+    def neighbourhood_max(x: torch.Tensor) -> torch.Tensor:
+        """Each cell's largest value over its 3x3 neighbourhood, per channel: :func:`F.max_pool2d` (stride 1,
+        same size) run in the channels-last layout. On the CPU torch's kernel for NCHW tensors is 5-7x slower
+        on maps this small (7x7 views, 13x13 windows); a maximum is exact in any layout, so the values and
+        their gradients are those of the NCHW kernel (tests/test_interpreter_model.py checks both).
+        """
+        pooled = F.max_pool2d(x.contiguous(memory_format=torch.channels_last), 3, stride=1, padding=1)
+        return pooled.contiguous()
+
     def forward(self, x: torch.Tensor, tiled_text: torch.Tensor) -> torch.Tensor:
         for conv, k in zip(self.convs, self.kernel_sizes):
-            parts = [x, F.max_pool2d(x, 3, stride=1, padding=1)] if k > 1 else [x]
+            parts = [x, self.neighbourhood_max(x)] if k > 1 else [x]
             x = self.activation(conv(torch.cat([*parts, tiled_text], dim=1)))
         return x if self.convs else torch.cat([x, tiled_text], dim=1)
 
