@@ -63,7 +63,7 @@ class _TextConvStack(nn.Module):
         """Each cell's largest value over its 3x3 neighbourhood, per channel: :func:`F.max_pool2d` (stride 1,
         same size) run in the channels-last layout. On the CPU torch's kernel for NCHW tensors is 5-7x slower
         on maps this small (7x7 views, 13x13 windows); a maximum is exact in any layout, so the values and
-        their gradients are those of the NCHW kernel (tests/test_interpreter_model.py checks both).
+        their gradients are those of the NCHW kernel (tests/test_interpreter.py checks both).
         """
         pooled = F.max_pool2d(x.contiguous(memory_format=torch.channels_last), 3, stride=1, padding=1)
         return pooled.contiguous()
