@@ -107,12 +107,11 @@ def _minigrid_steps_per_s(n_steps: int = 20_000) -> float:
 
 
 def _small_interpreter(folder: str, data_dir: str | None, env_id: str) -> str:
+    from sb3_polco.envs.registration import kind_of
     from sb3_polco.interpreter.io import save_interpreter
     from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
 
     path = os.path.join(folder, "interpreter.pt")
-    from sb3_polco.envs.registration import kind_of
-
     model, report = pretrain(PretrainSettings(kind=kind_of(env_id), trajectories=100, seed=0), data_dir=data_dir,
                              progress=False, log=lambda *_: None)
     save_interpreter(model, path, info=report)
