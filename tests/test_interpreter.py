@@ -416,3 +416,27 @@ def test_the_neighbourhood_max_is_torchs_max_pool_to_the_bit():
     expected.backward(upstream)
     assert torch.equal(ours.grad, reference.grad)
     assert not torch.equal(ours.grad, torch.zeros_like(x))
+
+
+@pytest.mark.parametrize("kernel_sizes", [[1, 3, 3, 3], [3, 3], [5, 1, 3], [1], []])
+def test_a_trimmed_mask_is_the_whole_maps_centre(kernel_sizes):
+    """The relational module answers only for the view at its window's centre (``trim``): each layer computes the
+    cells the view depends on, through its kernel and the neighbourhood maximum. The logits and their gradients are
+    those of the whole window's answer cropped to the view, the zero padding at the window's border included."""
+    from sb3_polco.interpreter.mask_module import MaskModule
+
+    torch.manual_seed(1)
+    module = MaskModule(vocab_size=10, embed_dim=4, text_hidden=4, text_dim=3, obs_dim=4,
+                        conv_channels=[16] * len(kernel_sizes), kernel_sizes=kernel_sizes, head_dim=5,
+                        conv_activation="leaky_relu")
+    types = torch.randint(0, MAX_OBJECT_ID + 1, (4, 13, 13), generator=torch.Generator().manual_seed(0))
+    text = torch.randn(4, 3)
+    trimmed = module(types, text, trim=3)
+    whole = module(types, text)[:, 3:10, 3:10]
+    assert trimmed.shape == (4, 7, 7)
+    torch.testing.assert_close(trimmed, whole, rtol=1e-5, atol=1e-6)
+    grads = torch.autograd.grad(trimmed.square().sum(), list(module.parameters()), allow_unused=True)
+    expected = torch.autograd.grad(whole.square().sum(), list(module.parameters()), allow_unused=True)
+    for ours, reference in zip(grads, expected):
+        if reference is not None:
+            torch.testing.assert_close(ours, reference, rtol=1e-4, atol=1e-6)

@@ -76,13 +76,13 @@ class MaskEnsemble(_MembersText):
     :param members: the members (same kind and sizes)
     """
 
-    def member_logits(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
-        """(K, N, 7, 7) logits of each member (each trained on its own loss)."""
-        return torch.stack([member(types, part) for member, part in zip(self.members, self.member_texts(text))])
+    def member_logits(self, types: torch.Tensor, text: torch.Tensor, trim: int = 0) -> torch.Tensor:
+        """(K, N, 7, 7) logits of each member (each trained on its own loss); ``trim`` as :meth:`MaskModule.forward`."""
+        return torch.stack([member(types, part, trim) for member, part in zip(self.members, self.member_texts(text))])
 
-    def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+    def forward(self, types: torch.Tensor, text: torch.Tensor, trim: int = 0) -> torch.Tensor:
         """(N, 7, 7) logits of the combined probability (:func:`combine_logits`)."""
-        return combine_logits(self.member_logits(types, text), self.reading)
+        return combine_logits(self.member_logits(types, text, trim), self.reading)
 
 
 class SequentialMaskEnsemble(_MembersText):

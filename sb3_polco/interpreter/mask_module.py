@@ -68,11 +68,38 @@ class _TextConvStack(nn.Module):
         pooled = F.max_pool2d(x.contiguous(memory_format=torch.channels_last), 3, stride=1, padding=1)
         return pooled.contiguous()
 
-    def forward(self, x: torch.Tensor, tiled_text: torch.Tensor) -> torch.Tensor:
-        for conv, k in zip(self.convs, self.kernel_sizes):
+    def trims(self, trim: int) -> list[int]:
+        """How many border cells each layer's output may leave out when the caller keeps the stack's output
+        without its ``trim`` outermost rings: a layer with a k x k kernel (k > 1) reads k // 2 cells around a
+        cell, plus one more through the neighbourhood maximum, so the layer before it must cover that much more."""
+        out, t = [], trim
+        for k in reversed(self.kernel_sizes):
+            out.append(t)
+            t = max(0, t - k // 2 - (1 if k > 1 else 0))
+        return out[::-1]
+
+    def forward(self, x: torch.Tensor, text: torch.Tensor, trim: int = 0) -> torch.Tensor:
+        """:param x: (N, C, H, W) cell embeddings
+        :param text: (N, T) text vectors, tiled over the cells
+        :param trim: leave out the ``trim`` outermost rings of cells of the output (the relational module keeps
+            only the view at the centre of its window): each layer computes only the cells the kept ones depend on,
+            with the same values as the whole map's (the zero padding is still applied at the map's border only)
+        :return: (N, C', H - 2 trim, W - 2 trim) features
+        """
+        height, width = x.shape[-2:]
+        at = 0  # rings of the map left out of x
+        for conv, k, t in zip(self.convs, self.kernel_sizes, self.trims(trim)):
             parts = [x, self.neighbourhood_max(x)] if k > 1 else [x]
-            x = self.activation(conv(torch.cat([*parts, tiled_text], dim=1)))
-        return x if self.convs else torch.cat([x, tiled_text], dim=1)
+            start = max(0, t - k // 2)  # rings of the map left out of this layer's input
+            cut = start - at  # the input's outer cells whose neighbourhood maximum saw past x: never read
+            parts = [part[..., cut : part.shape[-2] - cut, cut : part.shape[-1] - cut] for part in parts]
+            tiled = text[:, :, None, None].expand(-1, -1, height - 2 * start, width - 2 * start)
+            padding = k // 2 - (t - start)  # > 0 only at the map's border, as in the whole map's convolution
+            x = self.activation(F.conv2d(torch.cat([*parts, tiled], dim=1), conv.weight, conv.bias, padding=padding))
+            at = t
+        if not self.convs:
+            x = torch.cat([x, text[:, :, None, None].expand(-1, -1, height, width)], dim=1)
+        return x[..., trim - at : x.shape[-2] - (trim - at), trim - at : x.shape[-1] - (trim - at)]
 
 
 class MaskModule(nn.Module):
@@ -131,22 +158,24 @@ class MaskModule(nn.Module):
         """
         return self.text_proj(self.text(ids))
 
-    def cell_features(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+    def cell_features(self, types: torch.Tensor, text: torch.Tensor, trim: int = 0) -> torch.Tensor:
         """:param types: (N, H, W) object ids: the 7x7 view, or the window of the seen map
             (:mod:`~sb3_polco.interpreter.seen_map`)
         :param text: (N, text_dim) text vectors
-        :return: (N, C, H, W) per-cell features
+        :param trim: rings of border cells left out of the answer (:meth:`_TextConvStack.forward`)
+        :return: (N, C, H - 2 trim, W - 2 trim) per-cell features
         """
         obs = self.obs_embedding(types.long()).permute(0, 3, 1, 2)
-        tiled = text[:, :, None, None].expand(-1, -1, *types.shape[-2:])
-        return self.convs(obs, tiled)
+        return self.convs(obs, text, trim)
 
-    def forward(self, types: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+    def forward(self, types: torch.Tensor, text: torch.Tensor, trim: int = 0) -> torch.Tensor:
         """:param types: (N, H, W) object ids (the view, or a seen-map window)
         :param text: (N, text_dim) text vectors from :meth:`encode_text`
-        :return: (N, H, W) logits of M̂_C
+        :param trim: rings of border cells left out of the answer, e.g. the cells of a seen-map window around the
+            view; the cells kept have the values of the whole map's answer
+        :return: (N, H - 2 trim, W - 2 trim) logits of M̂_C
         """
-        return self.head(self.cell_features(types, text)).squeeze(1)
+        return self.head(self.cell_features(types, text, trim)).squeeze(1)
 
 
 class SequentialMaskModule(MaskModule):

@@ -30,7 +30,7 @@ from sb3_polco.interpreter.ensemble import READINGS, MaskEnsemble, SequentialMas
 from sb3_polco.interpreter.kinds import kind_settings
 from sb3_polco.interpreter.mask_module import MaskModule, SequentialMaskModule
 from sb3_polco.interpreter.own_cell import front_types, update_own_cell, with_own_cell
-from sb3_polco.interpreter.seen_map import VIEW_IN_WINDOW, empty_map, update_seen_map, view_window, window
+from sb3_polco.interpreter.seen_map import REACH, empty_map, update_seen_map, view_window, window
 from sb3_polco.interpreter.sentence_model import check_reference, reference, shared_model
 from sb3_polco.interpreter.text_encoder import TEXT_ENCODERS
 from sb3_polco.interpreter.threshold_module import ThresholdModule
@@ -537,7 +537,7 @@ class ConstraintInterpreter(nn.Module):
         flat = types.reshape(steps * batch, *types.shape[2:])
         if self.config.seen_map:
             windows = view_window(flat) if flat.shape[-1] == VIEW_SIZE else flat
-            logits = self.mask_module(windows, text.repeat(steps, 1))[:, VIEW_IN_WINDOW[0], VIEW_IN_WINDOW[1]]
+            logits = self.mask_module(windows, text.repeat(steps, 1), trim=REACH)  # the view at the window's centre
         else:
             logits = self.mask_module(flat, text.repeat(steps, 1))
         return logits.reshape(steps, batch, VIEW_SIZE, VIEW_SIZE), None
