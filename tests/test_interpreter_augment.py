@@ -6,11 +6,13 @@ import pytest
 from sb3_polco.interpreter.augment import (
     augment_entity_permutations,
     binomial_tail,
+    drop_mislabelled,
     entity_lexicon,
+    mislabelled_texts,
     permute_text,
     permuted_key,
 )
-from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain
+from sb3_polco.interpreter.stage1 import PretrainSettings, pretrain, text_split
 from sb3_polco.interpreter.text_source import DictTextSource
 
 TEMPLATES = ("do not touch {e} more than {h} times", "Avoid the {e} {h} times at most", "{e} only {h} times")
@@ -112,3 +114,30 @@ def test_entity_permutations_default_per_kind(kind, expected):
                              entity_permutations=False)
     _, plain_report = pretrain(plain, text_source="synthetic", progress=False, log=None)
     assert (report["n_fit_texts"] > plain_report["n_fit_texts"]) is expected
+
+
+def test_a_text_naming_only_another_hazard_is_mislabelled():
+    texts = toy_budgetary()
+    texts["grass2"].append("never step on water more than 2 times")  # filed under the wrong hazard
+    texts["water1"].append("grass is fine, but touch water 1 times at most")  # names its own hazard too: kept
+    source = DictTextSource("budgetary", texts, "train")
+    assert mislabelled_texts(source) == [("grass2", "never step on water more than 2 times")]
+    dropped = drop_mislabelled(source)
+    assert dropped.texts("grass2") == toy_budgetary()["grass2"]
+    assert {k: dropped.texts(k) for k in dropped.keys if k != "grass2"} == \
+        {k: v for k, v in texts.items() if k != "grass2"}  # misspelt, synonym and other texts stay
+    only = {**texts, "lava0": ["avoid water 0 times"]}  # a key keeps its text rather than go empty
+    assert drop_mislabelled(DictTextSource("budgetary", only, "train")).texts("lava0") == ["avoid water 0 times"]
+
+
+def test_stage1_drops_mislabelled_fitting_texts_only_when_asked():
+    texts = toy_budgetary()
+    texts["grass2"].append("never step on water more than 2 times")
+    source = DictTextSource("budgetary", texts, "train")
+    common = dict(kind="budgetary", trajectories=20, val_fraction=0.0)
+    kept, _, _, _ = text_split(PretrainSettings(**common), source)
+    dropped, _, _, _ = text_split(PretrainSettings(**common, drop_mislabelled=True), source)
+    assert "never step on water more than 2 times" in kept.texts("grass2")
+    assert "never step on water more than 2 times" not in dropped.texts("grass2")
+    with pytest.raises(ValueError, match="drop_mislabelled must be true or false"):
+        PretrainSettings(**common, drop_mislabelled="yes").check()

@@ -36,6 +36,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         lr=args.lr,
         active_weight=args.active_weight,
         entity_permutations=args.entity_permutations,
+        drop_mislabelled=args.drop_mislabelled,
         mask_self_triggers=args.mask_self_triggers,
         seed=args.seed,
         split_seed=args.split_seed,
@@ -216,6 +217,11 @@ def register(subparsers) -> None:
         "--entity-permutations", action=argparse.BooleanOptionalAction, default=None,
         help="also fit on each train text with its hazards permuted and its key relabelled "
              "(default: on for relational and sequential; docs/INTERPRETER.md)",
+    )
+    p.add_argument(
+        "--drop-mislabelled", action="store_true",
+        help="leave out the train texts that name hazards, none of them their key's (by the entity words "
+             "learned from the texts; docs/INTERPRETER.md)",
     )
     p.add_argument(
         "--seen-map", action=argparse.BooleanOptionalAction, default=None,

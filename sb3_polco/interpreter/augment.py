@@ -118,6 +118,35 @@ def permute_text(text: str, mapping: Mapping[str, str], lexicon: Mapping[str, Co
     return _WORD.sub(replace, text)
 
 
+def mislabelled_texts(source: TextSource) -> list[tuple[str, str]]:
+    """``(key, text)`` of the texts that name hazards, none of them their key's, by the entity words learned from
+    ``source`` itself (:func:`entity_lexicon`): e.g. "Never get within three squares of a water" filed under
+    ``grass3``. A text that also names its key's hazard ("the grass is safe, but do not walk on water more than
+    twice") and a text that names no entity word (a synonym, a misspelling) are never among them.
+
+    :param source: the fitting texts
+    """
+    texts = {key: source.texts(key) for key in source.keys}
+    word_entity = _word_entity(entity_lexicon(texts, source.kind))
+    return [(key, text) for key, values in texts.items() for text in values
+            if (named := _named_entities(text, word_entity)) and not named & key_entities(source.kind, key)]
+
+
+def drop_mislabelled(source: TextSource) -> DictTextSource:
+    """``source`` without its :func:`mislabelled_texts`: Stage 1 supervises a text with its key's mask, so a text
+    about water under a grass key teaches that its words mean grass (a word seen only there, e.g. "ever", then
+    carries the wrong hazard into every test text that has it). A key keeps at least one text.
+
+    :param source: the fitting texts
+    """
+    wrong = set(mislabelled_texts(source))
+    out = {}
+    for key in source.keys:
+        kept = [text for text in source.texts(key) if (key, text) not in wrong]
+        out[key] = kept or list(source.texts(key))
+    return DictTextSource(source.kind, out, source.split)
+
+
 def augment_entity_permutations(source: TextSource, seed: int) -> DictTextSource:
     """``source``'s texts plus, for each text, its images under every non-identity hazard permutation.
 

@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from sb3_polco.constraints import Kind
-from sb3_polco.interpreter.augment import augment_entity_permutations
+from sb3_polco.interpreter.augment import augment_entity_permutations, drop_mislabelled
 from sb3_polco.interpreter.dataset import RolloutData, collect_rollouts
 from sb3_polco.interpreter.evaluation import predict_rollouts
 from sb3_polco.interpreter.kinds import kind_settings
@@ -70,6 +70,8 @@ class PretrainSettings:
     :param entity_permutations: add, to the fitting texts, each text with its hazards permuted and its key
         relabelled to match (:mod:`sb3_polco.interpreter.augment`; the validation texts stay as they are;
         ``None``: the kind's, :mod:`.kinds`)
+    :param drop_mislabelled: leave out of the fitting texts those that name hazards, none of them their key's
+        (:func:`~sb3_polco.interpreter.augment.drop_mislabelled`; the validation texts stay as they are)
     :param mask_self_triggers: learn the env's ``mask_self_triggers`` mask (a sequential "after" constraint whose
         trigger is its own entity marks its cells from the start, :class:`~sb3_polco.envs.HazardWorldEnv`) instead of
         the constraint's current state
@@ -93,13 +95,14 @@ class PretrainSettings:
     config: InterpreterConfig | None = None
     active_weight: float = 1.0
     entity_permutations: bool | None = None
+    drop_mislabelled: bool = False
     mask_self_triggers: bool = False
 
     #: settings older files record that no longer exist, with the value that trained what this code trains
     REMOVED: ClassVar[dict[str, Any]] = {"shuffle_labels": False}
     #: settings newer than some files, with the value that trained what those files hold (read where a file's
     #: record lacks them, so a Stage 1 from before a setting existed still matches the same request)
-    ADDED: ClassVar[dict[str, Any]] = {"mask_self_triggers": False}
+    ADDED: ClassVar[dict[str, Any]] = {"mask_self_triggers": False, "drop_mislabelled": False}
     #: the float settings: what each must be, and the test of a finite value (a learning rate of 0 learns nothing,
     #: a negative one climbs the loss; a fraction of 1 leaves nothing to fit)
     RANGES: ClassVar[dict[str, tuple[str, Callable[[float], bool]]]] = {
@@ -124,8 +127,9 @@ class PretrainSettings:
             number = not isinstance(value, bool) and isinstance(value, (int, float))
             if not (number and math.isfinite(value) and within(value)):
                 raise ValueError(f"{name(setting)} must be a finite number {expected}, got {value!r}")
-        if not isinstance(self.mask_self_triggers, bool):
-            raise ValueError(f"{name('mask_self_triggers')} must be true or false, got {self.mask_self_triggers!r}")
+        for setting in ("mask_self_triggers", "drop_mislabelled"):
+            if not isinstance(getattr(self, setting), bool):
+                raise ValueError(f"{name(setting)} must be true or false, got {getattr(self, setting)!r}")
 
     @classmethod
     def recorded(cls, settings: dict) -> dict:
@@ -414,7 +418,7 @@ def pretrain_members(settings: PretrainSettings, members: int = 1, **kwargs) -> 
 
 #: the settings that decide Stage 1's fitting / validation split (with the split seed)
 _SPLIT_SETTINGS = ("kind", "trajectories", "rollout_length", "val_fraction", "val_trajectories", "entity_permutations",
-                   "mask_self_triggers")
+                   "drop_mislabelled", "mask_self_triggers")
 
 
 def join_interpreters(
@@ -528,6 +532,8 @@ def text_split(s: PretrainSettings, source: TextSource):
     Stage 1 trains and validates on (also used to rebuild it for an existing model, e.g. by the experiments)."""
     split_seed = s.effective_split_seed
     fit_source, val_source = split_texts(source, s.val_fraction, split_seed)
+    if s.drop_mislabelled:
+        fit_source = drop_mislabelled(fit_source)
     if s.entity_permutations:
         # Seeded by the split too: models compared on one split (e.g. an ensemble's members) fit the same
         # texts, and so share one vocabulary.
