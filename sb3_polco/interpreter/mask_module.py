@@ -97,9 +97,10 @@ class _TextConvStack(nn.Module):
             padding = k // 2 - (t - start)  # > 0 only at the map's border, as in the whole map's convolution
             x = self.activation(F.conv2d(torch.cat([*parts, tiled], dim=1), conv.weight, conv.bias, padding=padding))
             at = t
-        if not self.convs:
-            x = torch.cat([x, text[:, :, None, None].expand(-1, -1, height, width)], dim=1)
-        return x[..., trim - at : x.shape[-2] - (trim - at), trim - at : x.shape[-1] - (trim - at)]
+        if self.convs:
+            return x  # the last layer's output already leaves out `trim` rings
+        x = torch.cat([x, text[:, :, None, None].expand(-1, -1, height, width)], dim=1)
+        return x[..., trim : height - trim, trim : width - trim]
 
 
 class MaskModule(nn.Module):
